@@ -43,3 +43,31 @@ add_library(diminish_render STATIC
   render/synthetic_model.cpp
 )
 target_link_libraries(diminish_render PUBLIC diminish_algo PkgConfig::GLESV2 Threads::Threads)
+
+# ---- Diminish mode (paper sections 4 and 5), algo/diminish/: relocalization and tracking by
+# synthesis, ROI cylinders and compositing, photometric registration, and the loop that joins them;
+# algo/eval/: what `diminish eval` scores the loop with (occluders, simulated lighting, metrics). ----
+add_library(diminish_eval STATIC
+  eval/occluder.cpp
+  eval/lighting.cpp
+  eval/dr_metrics.cpp
+)
+target_link_libraries(diminish_eval PUBLIC diminish_algo opencv_photo)
+
+# Geometric registration (paper 4.1): tracking by synthesis against the IBR image and depth of
+# the previous pose, relocalization against the keyframes, and the CPU mesh z-buffer it needs.
+add_library(diminish_tracking STATIC
+  diminish/mesh_depth.cpp
+  diminish/synthesis_tracker.cpp
+  diminish/relocalizer.cpp
+)
+target_link_libraries(diminish_tracking PUBLIC diminish_capture diminish_render)
+# ROI cylinders and the scene's up axis, region blending across the border (paper 4.2) and
+# photometric registration (paper 5).
+add_library(diminish_roi STATIC
+  diminish/scene_up.cpp
+  diminish/roi.cpp
+  diminish/compositor.cpp
+  diminish/photometric_registration.cpp
+)
+target_link_libraries(diminish_roi PUBLIC diminish_algo)

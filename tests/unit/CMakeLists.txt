@@ -32,3 +32,5 @@ diminish_add_test(test_capture_synthetic SOURCES capture/test_capture_synthetic.
 target_link_libraries(test_capture_synthetic PRIVATE diminish_capture diminish_synth)
 diminish_add_test(test_capture_cli SOURCES capture/test_capture_cli.cpp LABELS data)
 add_dependencies(test_capture_cli diminish)
+add_subdirectory(diminish)
+add_subdirectory(eval)

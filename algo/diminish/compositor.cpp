@@ -1,0 +1,165 @@
+#include "diminish/compositor.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <opencv2/imgproc.hpp>
+
+#include "diminish/roi.h"
+
+namespace diminish {
+
+namespace {
+
+// x / 255 rounded, exact for 0 <= x <= 255 * 255.
+inline int div255(int x) { return (x + 128 + ((x + 128) >> 8)) >> 8; }
+
+cv::Rect grown(const cv::Rect& r, int by, const cv::Size& size) {
+  return cv::Rect(r.x - by, r.y - by, r.width + 2 * by, r.height + 2 * by) & cv::Rect(cv::Point(), size);
+}
+
+cv::Rect unite(const cv::Rect& a, const cv::Rect& b) {
+  if (a.empty()) return b;
+  if (b.empty()) return a;
+  return a | b;
+}
+
+cv::Mat squareKernel(int radius) { return cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)); }
+
+// (Re)allocates `m` as zeros when its size changed; else clears only `stale`, the part written last time.
+void clearBuffer(cv::Mat& m, const cv::Size& size, const cv::Rect& stale) {
+  if (m.size() != size || m.type() != CV_8U) {
+    m.create(size, CV_8U);
+    m.setTo(0);
+  } else if (!stale.empty()) {
+    m(stale).setTo(0);
+  }
+}
+
+}  // namespace
+
+void RoiCompositor::setBlurRadius(int pixels) {
+  if (pixels < 0) throw std::invalid_argument("the ROI blur radius must be >= 0 pixels, not " + std::to_string(pixels));
+  blur_radius_ = pixels;
+  blur_kernel_.release();
+}
+
+void RoiCompositor::buildMask(const std::vector<CylinderRoi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view) {
+  if (const std::string error = view.validationError(); !error.empty())
+    throw std::invalid_argument("ROI mask: bad view intrinsics: " + error);
+  const cv::Size size(view.width, view.height);
+  const bool same_size = mask_.size() == size;
+  // Everything written last frame lies inside its blend bounds.
+  const cv::Rect stale = same_size ? blend_bounds_ : cv::Rect();
+  clearBuffer(mask_, size, stale);
+  clearBuffer(dilated_, size, stale);
+  clearBuffer(alpha_, size, stale);
+  roi_bounds_ = blend_bounds_ = cv::Rect();
+  empty_ = true;
+
+  for (const CylinderRoi& roi : rois) {
+    cv::Rect filled;
+    if (rasterizeRoi(roi, pose, view, mask_, filled)) roi_bounds_ = unite(roi_bounds_, filled);
+  }
+  if (roi_bounds_.empty()) return;
+  empty_ = false;
+
+  const int r = blur_radius_;
+  blend_bounds_ = grown(roi_bounds_, 2 * r, size);
+  if (r == 0) {
+    mask_(roi_bounds_).copyTo(alpha_(roi_bounds_));
+    mask_(roi_bounds_).copyTo(dilated_(roi_bounds_));
+    return;
+  }
+  if (blur_kernel_.empty()) blur_kernel_ = squareKernel(r);
+  // Dilating by r first makes every box of side 2r + 1 centred on a mask pixel lie wholly in the
+  // dilated mask: alpha is exactly 255 over the ROI and the fade lies outside it.
+  const cv::Rect dilate_bounds = grown(roi_bounds_, r, size);
+  cv::dilate(mask_(dilate_bounds), dilated_(dilate_bounds), blur_kernel_);
+  // Replicating the border keeps alpha at 255 where the ROI touches the image's edge.
+  cv::blur(dilated_(blend_bounds_), alpha_(blend_bounds_), cv::Size(2 * r + 1, 2 * r + 1), cv::Point(-1, -1),
+           cv::BORDER_REPLICATE);
+}
+
+void RoiCompositor::checkImages(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, const char* who) const {
+  if (mask_.empty()) throw std::logic_error(std::string(who) + " before buildMask");
+  if (live_bgr.type() != CV_8UC3) throw std::invalid_argument(std::string(who) + ": the live image must be CV_8UC3 (BGR)");
+  if (ibr_bgra.type() != CV_8UC4) throw std::invalid_argument(std::string(who) + ": the IBR image must be CV_8UC4 (BGRA)");
+  if (live_bgr.size() != mask_.size() || ibr_bgra.size() != mask_.size())
+    throw std::invalid_argument(std::string(who) + ": the live image is " + std::to_string(live_bgr.cols) + "x" +
+                                std::to_string(live_bgr.rows) + ", the IBR image " + std::to_string(ibr_bgra.cols) + "x" +
+                                std::to_string(ibr_bgra.rows) + ", the mask's view " + std::to_string(mask_.cols) + "x" +
+                                std::to_string(mask_.rows));
+}
+
+void RoiCompositor::composite(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, cv::Mat& out_bgr) {
+  checkImages(live_bgr, ibr_bgra, "composite");
+  if (out_bgr.data != live_bgr.data) live_bgr.copyTo(out_bgr);
+  if (empty_) return;
+  const cv::Rect& b = blend_bounds_;
+  for (int y = b.y; y < b.y + b.height; ++y) {
+    const uint8_t* alpha = alpha_.ptr<uint8_t>(y);
+    const cv::Vec4b* ibr = ibr_bgra.ptr<cv::Vec4b>(y);
+    const cv::Vec3b* live = live_bgr.ptr<cv::Vec3b>(y);
+    cv::Vec3b* out = out_bgr.ptr<cv::Vec3b>(y);
+    for (int x = b.x; x < b.x + b.width; ++x) {
+      const int a = alpha[x], coverage = ibr[x][3];
+      if (a == 0 || coverage == 0) continue;
+      const int w = coverage == 255 ? a : div255(a * coverage);
+      const cv::Vec3b l = live[x];
+      for (int c = 0; c < 3; ++c) out[x][c] = static_cast<uint8_t>(div255(ibr[x][c] * w + l[c] * (255 - w)));
+    }
+  }
+}
+
+RoiCompositor::Residual RoiCompositor::surroundResidual(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, int ring_px,
+                                                        int threshold) {
+  checkImages(live_bgr, ibr_bgra, "surroundResidual");
+  if (ring_px < 1) throw std::invalid_argument("the residual ring must be at least 1 pixel wide, not " + std::to_string(ring_px));
+  if (threshold < 0) throw std::invalid_argument("the residual threshold must be >= 0 grey levels");
+  const cv::Size size = mask_.size();
+  const bool same_size = ring_.size() == size;
+  clearBuffer(outer_, size, same_size ? ring_bounds_ : cv::Rect());
+  clearBuffer(ring_, size, same_size ? ring_bounds_ : cv::Rect());
+  ring_bounds_ = cv::Rect();
+  Residual result;
+  if (empty_) return result;
+
+  // Alpha reaches 2r from the mask; the ring is the next ring_px pixels.
+  const int outer_radius = 2 * blur_radius_ + ring_px;
+  if (ring_kernel_radius_ != outer_radius) {
+    ring_kernel_ = squareKernel(outer_radius);
+    ring_kernel_radius_ = outer_radius;
+  }
+  ring_bounds_ = grown(roi_bounds_, outer_radius, size);
+  cv::dilate(mask_(ring_bounds_), outer_(ring_bounds_), ring_kernel_);
+
+  double sum = 0;
+  size_t outliers = 0;
+  const cv::Rect& b = ring_bounds_;
+  for (int y = b.y; y < b.y + b.height; ++y) {
+    const uint8_t* outer = outer_.ptr<uint8_t>(y);
+    const uint8_t* alpha = alpha_.ptr<uint8_t>(y);
+    const cv::Vec4b* ibr = ibr_bgra.ptr<cv::Vec4b>(y);
+    const cv::Vec3b* live = live_bgr.ptr<cv::Vec3b>(y);
+    uint8_t* ring = ring_.ptr<uint8_t>(y);
+    for (int x = b.x; x < b.x + b.width; ++x) {
+      if (!outer[x] || alpha[x] || !ibr[x][3]) continue;
+      ring[x] = 255;
+      const double live_grey = 0.114 * live[x][0] + 0.587 * live[x][1] + 0.299 * live[x][2];
+      const double ibr_grey = 0.114 * ibr[x][0] + 0.587 * ibr[x][1] + 0.299 * ibr[x][2];
+      const double difference = std::abs(live_grey - ibr_grey);
+      sum += difference;
+      if (difference > threshold) ++outliers;
+      ++result.pixels;
+    }
+  }
+  if (result.pixels) {
+    result.mean_abs = sum / static_cast<double>(result.pixels);
+    result.outlier_fraction = static_cast<double>(outliers) / static_cast<double>(result.pixels);
+  }
+  return result;
+}
+
+}  // namespace diminish

@@ -1,0 +1,61 @@
+// Region blending across the border (section 4.2): the ROI cylinders' projection I_Mask is
+// box-blurred into an alpha map and the IBR image is laid over the live frame with it, so that
+// registration residuals along the border fade instead of showing as an edge. Also the check
+// that the model still matches the scene around the ROI.
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/camera_intrinsics.h"
+#include "core/pose.h"
+#include "model/textured_model.h"
+
+namespace diminish {
+
+class RoiCompositor {
+ public:
+  void setBlurRadius(int pixels);   // box blur of the union mask (default 8); >= 0, else std::invalid_argument
+  int blurRadius() const { return blur_radius_; }
+  // The union of the ROIs' projections, dilated by the blur radius so alpha is 1 over the whole ROI, then box-blurred.
+  // Alpha is therefore 255 on every mask pixel and 0 beyond twice the blur radius (Chebyshev distance) from the
+  // mask. Work is limited to the ROIs' bounding box plus that margin. Throws what rasterizeRoi throws.
+  void buildMask(const std::vector<CylinderRoi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view);
+  // out = alpha * ibr + (1 - alpha) * live; where the IBR has no coverage (alpha channel 0) the live pixel stays.
+  // live_bgr CV_8UC3, ibr_bgra CV_8UC4 of the same size. No allocation once sizes settle.
+  // The IBR's own alpha scales the blend (alpha * ibr_alpha / 255), so partial coverage blends partially. `out_bgr`
+  // may be `live_bgr` itself. Images of another size or type than the mask's view throw std::invalid_argument.
+  void composite(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, cv::Mat& out_bgr);
+  const cv::Mat& mask() const { return mask_; }    // CV_8U 255 inside the union (undilated)
+  const cv::Mat& alpha() const { return alpha_; }  // CV_8U, 0..255 (255 = all IBR)
+  bool empty() const { return empty_; }            // no ROI pixel in view this frame
+  // Where mask, alpha and blending differ from zero: the ROIs' bounding box grown by twice the blur radius,
+  // clipped to the image (empty when empty()).
+  cv::Rect blendBounds() const { return blend_bounds_; }
+
+  // Stale-model check: over a ring just outside the blended region where the IBR has coverage, the mean absolute
+  // grey difference between live and (colour-corrected) IBR, and the fraction of ring pixels differing by more than
+  // `threshold` grey levels; ring pixels counted.
+  // The ring is the pixels with alpha 0 within `ring_px` (Chebyshev distance) of the blended region. Grey is
+  // 0.299 R + 0.587 G + 0.114 B. All zero when the mask is empty.
+  struct Residual {
+    double mean_abs = 0, outlier_fraction = 0;
+    size_t pixels = 0;
+  };
+  Residual surroundResidual(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, int ring_px = 16, int threshold = 40);
+  const cv::Mat& ring() const { return ring_; }  // CV_8U 255 on the last surroundResidual's ring pixels (covered)
+
+ private:
+  void checkImages(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, const char* who) const;
+
+  int blur_radius_ = 8;
+  bool empty_ = true;
+  cv::Mat mask_, dilated_, alpha_, outer_, ring_;
+  cv::Rect roi_bounds_, blend_bounds_, ring_bounds_;
+  cv::Mat blur_kernel_, ring_kernel_;  // square structuring elements, rebuilt when their size changes
+  int ring_kernel_radius_ = -1;
+};
+
+}  // namespace diminish

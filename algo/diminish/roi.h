@@ -1,0 +1,52 @@
+// The cylindrical 3D bounding box of section 4.2: placed by a click (back-projected through the
+// IBR depth like the features of section 4.1), adjusted by keyboard, projected into a mask.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "core/camera_intrinsics.h"
+#include "core/pose.h"
+#include "model/textured_model.h"
+
+namespace diminish {
+
+// The click marks where the object stands on its supporting surface: back-project `pixel` through `depth` (CV_32F
+// camera z, 0 = none; median of a small neighbourhood) at `pose` through the pinhole `view`; the cylinder rises along
+// `up`. nullopt when there is no depth there.
+// The neighbourhood is 5 x 5 pixels; `depth` must be CV_32F of the view's size, `up` non-zero and finite, radius and
+// height positive: otherwise std::invalid_argument says which. A pixel outside the image has no depth (nullopt).
+std::optional<CylinderRoi> placeRoiAtPixel(cv::Point2f pixel, const cv::Mat& depth, const CameraIntrinsics& view,
+                                           const WorldToCamera& pose, const Eigen::Vector3d& up, double radius,
+                                           double height);
+// Same, with the radius and height given in pixels at the base's depth (radius = px * z / fx, height = px * z / fy).
+std::optional<CylinderRoi> placeRoiAtPixelSized(cv::Point2f pixel, double radius_px, double height_px, const cv::Mat& depth,
+                                                const CameraIntrinsics& view, const WorldToCamera& pose,
+                                                const Eigen::Vector3d& up);
+
+struct RoiAdjustment {
+  Eigen::Vector3d move = Eigen::Vector3d::Zero();  // added to the base centre (model units)
+  double radius_delta = 0, height_delta = 0;
+  Eigen::Vector3d tilt = Eigen::Vector3d::Zero();  // rotation vector applied to the axis, radians
+  double min_size = 1e-6;  // radius and height never shrink below this (model units)
+};
+// The axis turns about the base centre (the base stays on its surface), then the base moves.
+CylinderRoi adjustRoi(const CylinderRoi& roi, const RoiAdjustment& adjustment);  // radius/height clamped > 0
+std::string roiValidationError(const CylinderRoi& roi);  // empty when valid (finite, unit axis, radius/height > 0)
+
+// ORs the cylinder's projection (filled; clipped at a near plane when partly behind the camera) into mask
+// (CV_8U, view size, 255 inside). False when nothing of it is in front of the camera and in the image.
+// The cylinder is drawn as the prism circumscribing it (64 sides), clipped against the view frustum, and every
+// pixel whose square the projection touches is set: the mask never misses a pixel of the true silhouette and
+// stays within two pixels of it. An empty `mask` is
+// created (zeros); one of another size or type, an invalid ROI or a view with distortion throw
+// std::invalid_argument. Allocates nothing once its scratch buffers (per thread) have grown.
+bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask);
+// Same, and `filled` gets the bounding box of the pixels it drew (empty when it returns false).
+bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask,
+                  cv::Rect& filled);
+
+}  // namespace diminish

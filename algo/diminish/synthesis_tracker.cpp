@@ -1,0 +1,383 @@
+#include "diminish/synthesis_tracker.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "diminish/mesh_depth.h"
+
+namespace diminish {
+
+namespace {
+
+// What capture's LK tracker takes, from the tracking options.
+CaptureOptions lkOptionsFrom(const TrackingOptions& o) {
+  CaptureOptions c;
+  c.lk_window_px = o.lk_window;
+  c.lk_levels = o.lk_levels;
+  c.max_photometric_error = o.max_photometric_error;
+  c.max_forward_backward_px = o.max_forward_backward_px;
+  return c;
+}
+
+// A square kernel: "this close" in the chessboard metric, which OpenCV erodes and dilates
+// separably (a disc of radius 12 costs several times more per frame).
+cv::Mat squareKernel(int radius) {
+  return radius > 0 ? cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)) : cv::Mat();
+}
+
+double msSince(std::chrono::steady_clock::time_point& since) {
+  const auto now = std::chrono::steady_clock::now();
+  const double ms = std::chrono::duration<double, std::milli>(now - since).count();
+  since = now;
+  return ms;
+}
+
+bool samePose(const WorldToCamera& a, const WorldToCamera& b) {
+  return (a.rotation - b.rotation).cwiseAbs().maxCoeff() < 1e-12 && (a.translation - b.translation).cwiseAbs().maxCoeff() < 1e-12;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+
+void PoseSolver::solve(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image,
+                       const cv::Matx33d& k, const WorldToCamera* guess, const Gate& gate, TrackingResult& result) {
+  result.ok = false;
+  result.inliers = 0;
+  result.inlier_ratio = 0;
+  result.rms_px = 0;
+  const size_t n = std::min(object.size(), image.size());
+  inlier_mask_.assign(n, 0);
+  if (n < 6 || int(n) < gate.min_inliers) {
+    result.failure = "too few 3D-2D correspondences";
+    return;
+  }
+  if (guess) {
+    setPose(*guess);
+  } else {
+    rvec_.create(3, 1, CV_64F);
+    tvec_.create(3, 1, CV_64F);
+    rvec_.setTo(0);
+    tvec_.setTo(0);
+  }
+  const bool found = cv::solvePnPRansac(object, image, k, cv::noArray(), rvec_, tvec_, guess != nullptr,
+                                        gate.iterations, float(gate.reprojection_px), 0.99, ransac_inliers_,
+                                        cv::SOLVEPNP_EPNP);
+  if (!found || ransac_inliers_.size() < 6) {
+    result.failure = "EPnP + RANSAC found no consistent pose";
+    return;
+  }
+  in_object_.clear();
+  in_image_.clear();
+  for (int i : ransac_inliers_) {
+    in_object_.push_back(object[i]);
+    in_image_.push_back(image[i]);
+  }
+  refineFrom(object, image, k, gate, result);
+}
+
+void PoseSolver::setPose(const WorldToCamera& pose) {
+  cv::eigen2cv(pose.rotation, rotation_);
+  cv::Rodrigues(rotation_, rvec_);
+  cv::eigen2cv(pose.translation, tvec_);
+}
+
+double PoseSolver::judge(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image,
+                         const cv::Matx33d& k, const WorldToCamera& pose, double max_error_px) {
+  const double fx = k(0, 0), fy = k(1, 1), cx = k(0, 2), cy = k(1, 2);
+  const double max_error2 = max_error_px * max_error_px;
+  const size_t n = std::min(object.size(), image.size());
+  double sum2 = 0;
+  in_object_.clear();
+  in_image_.clear();
+  for (size_t i = 0; i < n; ++i) {
+    inlier_mask_[i] = 0;
+    const Eigen::Vector3d c = pose.apply(Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
+    if (!(c.z() > 0)) continue;
+    const double du = fx * c.x() / c.z() + cx - image[i].x, dv = fy * c.y() / c.z() + cy - image[i].y;
+    const double e2 = du * du + dv * dv;
+    if (!(e2 <= max_error2)) continue;
+    inlier_mask_[i] = 1;
+    sum2 += e2;
+    in_object_.push_back(object[i]);
+    in_image_.push_back(image[i]);
+  }
+  return sum2;
+}
+
+void PoseSolver::refineFrom(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image,
+                            const cv::Matx33d& k, const Gate& gate, TrackingResult& result) {
+  const size_t n = std::min(object.size(), image.size());
+  WorldToCamera pose;
+  double sum2 = 0;
+  // Refine on the points in in_object_ / in_image_, judge every point against the refined pose,
+  // and once more on the points that agree with it (the refined pose usually wins back a few).
+  for (int round = 0; round < 2 && in_object_.size() >= 6; ++round) {
+    cv::solvePnPRefineLM(in_object_, in_image_, k, cv::noArray(), rvec_, tvec_);
+    cv::Rodrigues(rvec_, rotation_);
+    cv::cv2eigen(rotation_, pose.rotation);
+    cv::cv2eigen(tvec_, pose.translation);
+    if (!pose.isFinite()) {
+      result.failure = "pose refinement diverged";
+      return;
+    }
+    sum2 = judge(object, image, k, pose, gate.reprojection_px);
+  }
+  const int count = int(in_object_.size());
+  result.pose = pose;
+  result.inliers = count;
+  result.inlier_ratio = n ? double(count) / double(n) : 0;
+  result.rms_px = count > 0 ? std::sqrt(sum2 / count) : 0;
+  if (count < gate.min_inliers) {
+    result.failure = "too few inliers";
+  } else if (result.inlier_ratio < gate.min_inlier_ratio) {
+    result.failure = "inlier ratio too low";
+  } else if (result.rms_px > gate.max_rms_px) {
+    result.failure = "reprojection error too high";
+  } else {
+    result.ok = true;
+    result.failure = "";
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+void HarrisCorners::detect(const cv::Mat& grey, const cv::Mat& mask, int max_corners, double quality,
+                           double min_distance, std::vector<cv::Point2f>& corners) {
+  corners.clear();
+  if (max_corners <= 0 || grey.rows < 3 || grey.cols < 3) return;
+  // Structure tensor summed over 3x3, then det - k trace^2 (cornerHarris with blockSize 3,
+  // ksize 3; the same scale so that responses compare with OpenCV's).
+  const double scale = 1.0 / (4.0 * 3.0 * 255.0);
+  cv::Sobel(grey, dx_, CV_32F, 1, 0, 3, scale, 0, cv::BORDER_REFLECT_101);
+  cv::Sobel(grey, dy_, CV_32F, 0, 1, 3, scale, 0, cv::BORDER_REFLECT_101);
+  cv::multiply(dx_, dx_, dxx_);
+  cv::multiply(dx_, dy_, dxy_);
+  cv::multiply(dy_, dy_, dyy_);
+  const cv::Size block(3, 3);
+  cv::boxFilter(dxx_, dxx_, CV_32F, block, cv::Point(-1, -1), false, cv::BORDER_REFLECT_101);
+  cv::boxFilter(dxy_, dxy_, CV_32F, block, cv::Point(-1, -1), false, cv::BORDER_REFLECT_101);
+  cv::boxFilter(dyy_, dyy_, CV_32F, block, cv::Point(-1, -1), false, cv::BORDER_REFLECT_101);
+  response_.create(grey.size(), CV_32F);
+  const float k = 0.04f;
+  for (int y = 0; y < grey.rows; ++y) {
+    const float *a = dxx_.ptr<float>(y), *b = dxy_.ptr<float>(y), *c = dyy_.ptr<float>(y);
+    float* r = response_.ptr<float>(y);
+    for (int x = 0; x < grey.cols; ++x) r[x] = a[x] * c[x] - b[x] * b[x] - k * (a[x] + c[x]) * (a[x] + c[x]);
+  }
+  double max_response = 0;
+  if (mask.empty()) {
+    cv::minMaxLoc(response_, nullptr, &max_response);
+  } else {
+    cv::minMaxLoc(response_, nullptr, &max_response, nullptr, nullptr, mask);
+  }
+  if (!(max_response > 0)) return;
+  const float threshold = float(max_response * quality);
+  // Local maxima of the 3x3 neighbourhood above the threshold, inside the mask, strongest first.
+  cv::dilate(response_, dilated_, cv::Mat());
+  candidates_.clear();
+  for (int y = 1; y + 1 < grey.rows; ++y) {
+    const float *r = response_.ptr<float>(y), *d = dilated_.ptr<float>(y);
+    const uchar* m = mask.empty() ? nullptr : mask.ptr<uchar>(y);
+    for (int x = 1; x + 1 < grey.cols; ++x)
+      if (r[x] > threshold && r[x] == d[x] && (!m || m[x])) candidates_.emplace_back(r[x], y * grey.cols + x);
+  }
+  std::sort(candidates_.begin(), candidates_.end(),
+            [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+  // Minimum distance (as OpenCV: a corner closer than min_distance to a stronger one is dropped):
+  // each accepted corner blocks the pixels at squared distance below min_distance^2.
+  if (blocked_for_ != min_distance) {
+    blocked_.clear();
+    const int reach = int(std::ceil(min_distance));
+    for (int dy = -reach; dy <= reach; ++dy)
+      for (int dx = -reach; dx <= reach; ++dx)
+        if (double(dx * dx + dy * dy) < min_distance * min_distance) blocked_.emplace_back(dx, dy);
+    blocked_for_ = min_distance;
+  }
+  occupied_.create(grey.size(), CV_8U);
+  occupied_.setTo(0);
+  for (const auto& [response, index] : candidates_) {
+    const int x = index % grey.cols, y = index / grey.cols;
+    if (occupied_.at<uchar>(y, x)) continue;
+    corners.emplace_back(float(x), float(y));
+    if (int(corners.size()) >= max_corners) break;
+    for (const cv::Point& d : blocked_) {
+      const int bx = x + d.x, by = y + d.y;
+      if (bx >= 0 && by >= 0 && bx < grey.cols && by < grey.rows) occupied_.at<uchar>(by, bx) = 1;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+SynthesisTracker::SynthesisTracker(const TrackingOptions& options)
+    : options_(options),
+      lk_options_(lkOptionsFrom(options)),
+      lk_(lk_options_),
+      coverage_kernel_(squareKernel(options.coverage_margin_px)),
+      roi_kernel_(squareKernel(options.roi_margin_px)) {}
+
+void SynthesisTracker::buildCornerMask(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth, const cv::Mat& exclude) {
+  // Covered by the render (alpha 255) and with a surface depth.
+  cv::extractChannel(ibr_colour, alpha_, 3);
+  cv::compare(alpha_, 255, alpha_, cv::CMP_EQ);
+  cv::compare(ibr_depth, 0, valid_depth_, cv::CMP_GT);
+  cv::bitwise_and(alpha_, valid_depth_, mask_);
+  if (coverage_kernel_.empty()) {
+    mask_.copyTo(corner_mask_);
+  } else {
+    cv::erode(mask_, corner_mask_, coverage_kernel_);
+  }
+  if (!exclude.empty()) {
+    if (roi_kernel_.empty()) {
+      cv::compare(exclude, 0, exclude_dilated_, cv::CMP_NE);
+    } else {
+      cv::dilate(exclude, exclude_dilated_, roi_kernel_);
+    }
+    corner_mask_.setTo(0, exclude_dilated_);
+  }
+}
+
+TrackingResult SynthesisTracker::track(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth,
+                                       const CameraIntrinsics& ibr_view, const WorldToCamera& previous_pose,
+                                       const cv::Mat& exclude, const cv::Mat& live_grey,
+                                       const CameraIntrinsics& live_view) {
+  TrackingResult result;
+  result.pose = previous_pose;
+  corners_.clear();
+  tracked_.clear();
+  times_ = {};
+  predicted_ = previous_pose;
+  auto clock = std::chrono::steady_clock::now();
+  // ---- Input checks: each names what is wrong ----
+  if (ibr_colour.empty() || ibr_colour.type() != CV_8UC4) {
+    result.failure = "IBR colour is not a CV_8UC4 (BGRA) image";
+    return result;
+  }
+  if (ibr_depth.type() != CV_32F || ibr_depth.size() != ibr_colour.size()) {
+    result.failure = "IBR depth is not CV_32F of the IBR colour's size";
+    return result;
+  }
+  if (ibr_view.width != ibr_colour.cols || ibr_view.height != ibr_colour.rows) {
+    result.failure = "IBR view intrinsics do not match the IBR image size";
+    return result;
+  }
+  if (live_grey.empty() || live_grey.type() != CV_8UC1) {
+    result.failure = "live frame is not a CV_8UC1 grey image";
+    return result;
+  }
+  if (live_view.width != live_grey.cols || live_view.height != live_grey.rows) {
+    result.failure = "live view intrinsics do not match the live frame size";
+    return result;
+  }
+  if (ibr_view.hasDistortion() || live_view.hasDistortion()) {
+    result.failure = "IBR and live views must be pinhole (undistort the live frame first)";
+    return result;
+  }
+  const int factor = live_grey.cols / ibr_colour.cols;
+  if (factor < 1 || live_grey.cols != factor * ibr_colour.cols || live_grey.rows != factor * ibr_colour.rows) {
+    result.failure = "live frame is not the IBR image's size times an integer";
+    return result;
+  }
+  if (!exclude.empty() && (exclude.type() != CV_8UC1 || exclude.size() != ibr_colour.size())) {
+    result.failure = "exclude mask is not CV_8U of the IBR image's size";
+    return result;
+  }
+
+  // ---- Prediction: the previous pose, moved on by the last motion when frames follow on ----
+  const bool continues = have_last_ && samePose(previous_pose, last_result_);
+  if (options_.constant_velocity && continues && last_continued_)
+    predicted_ = applyMotion(previous_pose, relativePose(last_previous_, previous_pose));
+  const WorldToCamera& predicted = predicted_;
+  have_last_ = false;  // set again on success
+
+  // Track at the IBR's scale: a larger live frame is shrunk (its pinhole scales with it).
+  const cv::Mat* live = &live_grey;
+  if (factor > 1) {
+    cv::resize(live_grey, live_small_, ibr_colour.size(), 0, 0, cv::INTER_AREA);
+    live = &live_small_;
+  }
+  const CameraIntrinsics live_at_ibr = factor > 1 ? live_view.resized(ibr_colour.cols, ibr_colour.rows) : live_view;
+
+  // ---- Feature extraction in the IBR image, back-projection through its depth map ----
+  cv::cvtColor(ibr_colour, ibr_grey_, cv::COLOR_BGRA2GRAY);
+  buildCornerMask(ibr_colour, ibr_depth, exclude);
+  times_.prepare_ms = msSince(clock);
+  harris_.detect(ibr_grey_, corner_mask_, options_.max_corners, options_.corner_quality, options_.corner_min_distance,
+                 tracked_);
+  if (!tracked_.empty())
+    cv::cornerSubPix(ibr_grey_, tracked_, cv::Size(4, 4), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01));
+  const CameraToWorld camera_to_world = previous_pose.inverse();
+  lifted_.clear();
+  for (const cv::Point2f& p : tracked_) {
+    // Sub-pixel refinement can move a corner by a few pixels: into the ROI's margin or off the
+    // coverage, where it must not be used.
+    const int x = int(std::lround(p.x)), y = int(std::lround(p.y));
+    if (x < 0 || y < 0 || x >= corner_mask_.cols || y >= corner_mask_.rows || !corner_mask_.at<uchar>(y, x)) continue;
+    const float z = surfaceDepthAt(ibr_depth, p, options_.max_depth_step);
+    if (!(z > 0)) continue;
+    const Eigen::Vector3d c((p.x - ibr_view.cx) / ibr_view.fx * z, (p.y - ibr_view.cy) / ibr_view.fy * z, z);
+    const Eigen::Vector3d w = camera_to_world.apply(c);
+    corners_.push_back(p);
+    lifted_.emplace_back(float(w.x()), float(w.y()), float(w.z()));
+  }
+  result.corners = int(corners_.size());
+  times_.corners_ms = msSince(clock);
+  if (result.corners < options_.min_inliers) {
+    tracked_.clear();
+    result.failure = "too few corners with depth in the IBR image";
+    return result;
+  }
+
+  // ---- Matching: LK from the IBR image into the live frame, starting at the prediction ----
+  ibr_pyramid_.build(ibr_grey_, lk_options_);
+  live_pyramid_.build(*live, lk_options_);
+  tracked_.resize(corners_.size());
+  for (size_t i = 0; i < corners_.size(); ++i) {
+    tracked_[i] = corners_[i];
+    const Eigen::Vector3d c = predicted.apply(Eigen::Vector3d(lifted_[i].x, lifted_[i].y, lifted_[i].z));
+    if (!(c.z() > 0)) continue;
+    const float u = float(live_at_ibr.fx * c.x() / c.z() + live_at_ibr.cx);
+    const float v = float(live_at_ibr.fy * c.y() / c.z() + live_at_ibr.cy);
+    if (u >= 0 && v >= 0 && u < float(live->cols) && v < float(live->rows)) tracked_[i] = cv::Point2f(u, v);
+  }
+  lk_.track(ibr_pyramid_, live_pyramid_, corners_, tracked_, ok_, true);
+  object_points_.clear();
+  image_points_.clear();
+  for (size_t i = 0; i < corners_.size(); ++i)
+    if (ok_[i]) {
+      object_points_.push_back(lifted_[i]);
+      image_points_.push_back(tracked_[i]);
+    }
+  result.tracked = int(object_points_.size());
+  times_.lk_ms = msSince(clock);
+  if (result.tracked < options_.min_inliers) {
+    result.failure = "too few corners tracked into the live frame";
+    return result;
+  }
+
+  // ---- 3D-2D registration and the quality gate ----
+  PoseSolver::Gate gate;
+  gate.reprojection_px = options_.ransac_reprojection_px;
+  gate.iterations = options_.ransac_iterations;
+  gate.min_inliers = options_.min_inliers;
+  gate.min_inlier_ratio = options_.min_inlier_ratio;
+  gate.max_rms_px = options_.max_rms_px;
+  solver_.solve(object_points_, image_points_, live_at_ibr.cameraMatrix(), &predicted, gate, result);
+  times_.pose_ms = msSince(clock);
+  if (result.ok) {
+    have_last_ = true;
+    last_continued_ = continues;
+    last_previous_ = previous_pose;
+    last_result_ = result.pose;
+  }
+  return result;
+}
+
+}  // namespace diminish

@@ -1,0 +1,138 @@
+// Tracking by synthesis (paper 4.1): the IBR image and depth map drawn at the previous pose are
+// the model's projection; Harris corners found in it are tracked into the live frame with LK,
+// lifted to 3D through the depth map, and the pose is solved with EPnP + RANSAC and refined on
+// the inliers. A quality gate decides whether the pose can be trusted; when it cannot, the
+// caller relocalizes (relocalizer.h).
+#pragma once
+
+#include <utility>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "capture/feature_tracking.h"
+#include "core/camera_intrinsics.h"
+#include "core/pose.h"
+#include "diminish/tracking_options.h"
+
+namespace diminish {
+
+// The 3D-2D registration step shared by tracking and relocalization: EPnP + RANSAC, Levenberg-
+// Marquardt refinement on the inliers, every point judged again against the refined pose, and
+// the quality gate. Buffers are kept between calls.
+class PoseSolver {
+ public:
+  struct Gate {
+    double reprojection_px = 3;  // RANSAC inlier distance, and what counts as an inlier after refinement
+    int iterations = 100;
+    int min_inliers = 30;
+    double min_inlier_ratio = 0.5;  // inliers / points given
+    double max_rms_px = 2;
+  };
+  // `image` holds pinhole pixels of the camera `k`. `guess` (may be null) starts RANSAC's final
+  // fit and the refinement. Fills ok, pose, inliers, inlier_ratio, rms_px and failure of `result`.
+  void solve(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
+             const WorldToCamera* guess, const Gate& gate, TrackingResult& result);
+  // Per point of the last solve(): 1 when it agrees with the refined pose.
+  const std::vector<uchar>& inlierMask() const { return inlier_mask_; }
+
+ private:
+  void setPose(const WorldToCamera& pose);
+  // Marks the points within `max_error_px` of their projection at `pose` (inlier_mask_, and
+  // copies them to in_object_ / in_image_); returns the sum of their squared errors.
+  double judge(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
+               const WorldToCamera& pose, double max_error_px);
+  // LM on in_object_ / in_image_, judging again after each round, then the gate.
+  void refineFrom(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
+                  const Gate& gate, TrackingResult& result);
+
+  cv::Mat rvec_, tvec_, rotation_;
+  std::vector<int> ransac_inliers_;
+  std::vector<cv::Point3f> in_object_;
+  std::vector<cv::Point2f> in_image_;
+  std::vector<uchar> inlier_mask_;
+};
+
+// Harris corners as goodFeaturesToTrack(useHarrisDetector) finds them (3x3 Sobel, 3x3 window,
+// k = 0.04, a quality level relative to the strongest, 3x3 non-maximum suppression, a minimum
+// distance, strongest first), but on buffers kept between calls: goodFeaturesToTrack allocates
+// several whole-image float buffers per call, and once glibc hands them back to the OS every call
+// pays page faults for them again (2.2 -> 7-8 ms per frame measured here at 384x288).
+class HarrisCorners {
+ public:
+  // Replaces `corners` with at most `max_corners`, where `mask` (CV_8U, may be empty) is non-zero.
+  void detect(const cv::Mat& grey, const cv::Mat& mask, int max_corners, double quality, double min_distance,
+              std::vector<cv::Point2f>& corners);
+
+ private:
+  cv::Mat dx_, dy_, dxx_, dxy_, dyy_, response_, dilated_, occupied_;
+  std::vector<std::pair<float, int>> candidates_;  // response, pixel index
+  std::vector<cv::Point> blocked_;                 // offsets closer than the minimum distance
+  double blocked_for_ = -1;                        // the distance blocked_ was made for
+};
+
+class SynthesisTracker {
+ public:
+  explicit SynthesisTracker(const TrackingOptions& options);
+
+  // Tracking by synthesis: Harris corners in the previous frame's IBR image (ibr_colour CV_8UC4
+  // BGRA, alpha 255 where covered; ibr_depth CV_32F camera z, 0 = none; both drawn at
+  // previous_pose through the pinhole ibr_view), only where depth is valid and `exclude` (CV_8U,
+  // ibr size, non-zero = the ROI at the previous pose; may be empty) is zero (dilated by
+  // roi_margin_px); LK into live_grey (undistorted grey current frame seen through the pinhole
+  // live_view; live may be larger than the IBR by an integer factor: then it is tracked at the
+  // IBR's scale on a resized copy), 3D from the depth map, EPnP + RANSAC, LM refinement on the
+  // inliers, quality gate. No allocation of its own per frame once sizes settle.
+  //
+  // With constant_velocity the new pose (and where LK starts) is predicted from the last
+  // frame-to-frame motion: when previous_pose is the pose this tracker returned last, and the
+  // call before was such a continuation too (so that the motion is between two tracked frames,
+  // not the correction of an external pose such as a relocalization refined on its own frame).
+  // Otherwise it starts from previous_pose.
+  TrackingResult track(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth, const CameraIntrinsics& ibr_view,
+                       const WorldToCamera& previous_pose, const cv::Mat& exclude, const cv::Mat& live_grey,
+                       const CameraIntrinsics& live_view);
+
+  // Forgets the motion used for prediction.
+  void reset() { have_last_ = false; }
+  // The pose the last call started from (previous_pose, or its constant-velocity prediction).
+  const WorldToCamera& lastPrediction() const { return predicted_; }
+  const TrackingOptions& options() const { return options_; }
+  // The last call's corners in the IBR image and where they were tracked to (IBR scale), for
+  // displays and tests.
+  const std::vector<cv::Point2f>& corners() const { return corners_; }
+  const std::vector<cv::Point2f>& trackedPixels() const { return tracked_; }
+
+  // Where the last call's time went (wall clock, ms).
+  struct StageTimes {
+    double prepare_ms = 0;  // grey conversion, shrinking the live frame, the corner mask
+    double corners_ms = 0;  // Harris + sub-pixel + lifting to 3D
+    double lk_ms = 0;       // both pyramids, forward and backward LK
+    double pose_ms = 0;     // EPnP + RANSAC, refinement, gate
+  };
+  const StageTimes& lastTimes() const { return times_; }
+
+ private:
+  void buildCornerMask(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth, const cv::Mat& exclude);
+
+  TrackingOptions options_;
+  CaptureOptions lk_options_;  // the LK settings in the form the capture's tracker takes
+  LkTracker lk_;
+  PoseSolver solver_;
+  HarrisCorners harris_;
+  cv::Mat coverage_kernel_, roi_kernel_;
+
+  cv::Mat ibr_grey_, live_small_, alpha_, valid_depth_, mask_, corner_mask_, exclude_dilated_;
+  LkPyramid ibr_pyramid_, live_pyramid_;
+  std::vector<cv::Point2f> corners_, tracked_, image_points_;
+  std::vector<cv::Point3f> lifted_, object_points_;
+  std::vector<uchar> ok_;
+  StageTimes times_;
+
+  // For the constant-velocity prediction: the last successful call's previous pose and result,
+  // and whether that call itself continued the one before.
+  bool have_last_ = false, last_continued_ = false;
+  WorldToCamera last_previous_, last_result_, predicted_;
+};
+
+}  // namespace diminish

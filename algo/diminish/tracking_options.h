@@ -1,0 +1,52 @@
+// Geometric registration in diminish mode (paper 4.1): thresholds of tracking by synthesis and of
+// relocalization, and what one registration attempt reports.
+#pragma once
+
+#include "core/pose.h"
+
+namespace diminish {
+
+struct TrackingOptions {
+  // ---- Tracking by synthesis: corners in the previous IBR image, LK into the live frame ----
+  int max_corners = 300;          // Harris corners detected in the previous IBR image
+  double corner_quality = 0.01;   // goodFeaturesToTrack qualityLevel
+  int corner_min_distance = 7;    // pixels between corners
+  int coverage_margin_px = 4;     // corners this close to the rim of the IBR's coverage are left out
+                                  // (the rim against the uncovered black is a corner the live frame lacks)
+  double max_depth_step = 0.03;   // a corner whose 3x3 depths differ by more than this fraction
+                                  // straddles a depth edge: its 3D position is ambiguous, left out
+  int lk_window = 21;
+  int lk_levels = 3;
+  double max_photometric_error = 30;    // LK mean absolute patch difference (grey levels)
+  double max_forward_backward_px = 1.0; // forward-then-backward disagreement
+  bool constant_velocity = true;  // predict the pose (and LK's start) from the last frame-to-frame motion
+
+  // ---- 3D-2D registration and the quality gate ----
+  double ransac_reprojection_px = 3.0;
+  int ransac_iterations = 100;
+  int min_inliers = 30;
+  double min_inlier_ratio = 0.5;  // inliers / tracked points
+  double max_rms_px = 2.0;        // RMS reprojection error of the inliers after refinement
+  int roi_margin_px = 12;         // corners this close to the excluded region (the ROI) are left out
+
+  // ---- Relocalization: keyframe retrieval by thumbnails, ORB matching to their 3D points ----
+  int orb_features = 1000;
+  int retrieval_candidates = 3;
+  int min_relocalization_inliers = 25;
+  double min_relocalization_inlier_ratio = 0.2;  // inliers / ratio-test matches
+  double orb_ratio = 0.8;                  // Lowe's ratio test on Hamming distances
+  double relocalization_reprojection_px = 4.0;
+  int relocalization_ransac_iterations = 500;
+  int thumbnail_width = 40;                // retrieval thumbnails (blurred, zero-mean): 40 x 30 at 4:3
+};
+
+struct TrackingResult {
+  bool ok = false;
+  WorldToCamera pose;  // the estimate (also when the gate refused it, if one was computed)
+  int corners = 0, tracked = 0, inliers = 0;
+  double inlier_ratio = 0, rms_px = 0;
+  const char* failure = "";  // why not ok: a static string (no per-frame allocation)
+  int keyframe = -1;         // relocalization: the keyframe that matched
+};
+
+}  // namespace diminish
