@@ -62,6 +62,9 @@ add_library(diminish_tracking STATIC
   diminish/relocalizer.cpp
 )
 target_link_libraries(diminish_tracking PUBLIC diminish_capture diminish_render)
+# The loop of diminish mode (algo/diminish/diminish_pipeline.h).
+add_library(diminish_dr STATIC diminish/diminish_pipeline.cpp)
+target_link_libraries(diminish_dr PUBLIC diminish_tracking diminish_roi diminish_render)
 # ROI cylinders and the scene's up axis, region blending across the border (paper 4.2) and
 # photometric registration (paper 5).
 add_library(diminish_roi STATIC

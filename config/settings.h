@@ -31,6 +31,7 @@ struct RenderConfig {
   double beta = 1.0;          // equation (4): weight of the resolution term (2)
   double gamma = 1.0;         // equation (4): scale of the field-of-view term (3)
   double v_min = 0.1;         // equation (3): floor of the field-of-view term
+  std::string weighting = "relative";  // relative (beyond the paper, docs/rendering.md) or paper
   std::string blend = "single-pass";  // fans (the paper's compositing) or single-pass (same image)
   bool visibility = false;    // per-keyframe depth test: drop a camera where the surface is hidden from it
   double visibility_tolerance = 0.02;
@@ -43,11 +44,31 @@ struct RenderConfig {
   bool readback_pbo = false;     // double-buffered PBOs (one frame of latency; helps real GPUs)
 };
 
+// [diminish]: the diminish loop (algo/diminish, docs/diminish.md). Mirrors the tracking,
+// photometric and stale-model parts of diminish::DiminishOptions; the tools map one onto the other.
+struct DiminishConfig {
+  int max_corners = 300;           // Harris corners in the previous IBR image (tracking by synthesis)
+  double ransac_px = 3.0;          // EPnP RANSAC inlier distance
+  int min_inliers = 30;            // tracking gate
+  double min_inlier_ratio = 0.5;
+  double max_rms_px = 2.0;
+  int roi_margin_px = 12;          // corners this close to an ROI are left out
+  int orb_features = 1000;         // relocalization
+  bool photometric_registration = true;
+  int patch_px = 15;               // w of equation (5)
+  double ratio_smoothing = 0.8;    // weight of a new colour-ratio measurement (0.8: measured on `diminish eval`)
+  int blur_radius_px = 8;          // soft border of the ROI mask
+  int stale_threshold = 40;        // grey levels
+  double stale_fraction = 0.4;
+  int stale_frames = 10;
+};
+
 struct Settings {
   StoreSettings store;
   CaptureOptions capture;  // [capture]: pre-observation thresholds (docs/capture.md)
   GpuConfig gpu;
   RenderConfig render;
+  DiminishConfig diminish;
 };
 
 // Every problem found, each as "file:line:column: message".

@@ -11,9 +11,15 @@ add_executable(diminish
   diminish/cmd_capture.cpp
   diminish/cmd_bench_capture.cpp
   diminish/cmd_bench_render.cpp
+  diminish/cmd_bench_run.cpp
+  diminish/cmd_run.cpp
+  diminish/cmd_eval.cpp
+  diminish/run_support.cpp
 )
 target_link_libraries(diminish PRIVATE diminish_algo diminish_hal diminish_config diminish_synth CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(diminish PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_definitions(diminish PRIVATE DIMINISH_SHARED_DIR="${DIMINISH_SHARED_DIR}")
+target_compile_definitions(diminish PRIVATE DIMINISH_SHARED_DIR="${DIMINISH_SHARED_DIR}"
+  DIMINISH_VISP_IMAGES_DIR="${DIMINISH_VISP_IMAGES_DIR}" DIMINISH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(diminish PRIVATE diminish_capture)
 target_link_libraries(diminish PRIVATE diminish_render diminish_hal_gpu)  # bench render
+target_link_libraries(diminish PRIVATE diminish_dr diminish_eval)  # run, eval, bench run

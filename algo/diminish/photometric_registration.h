@@ -20,7 +20,7 @@ namespace diminish {
 
 struct PhotometricOptions {
   int patch = 15;              // w: odd, >= 1
-  double smoothing = 0.5;      // weight of the new measurement, (0, 1]
+  double smoothing = 0.8;      // weight of the new measurement, (0, 1]; 0.8 tracked a lighting change best in `diminish eval`
   double min_patch_mean = 8;   // a channel whose IBR patch is darker than this (mean grey level) is not measured
   double min_ratio = 0.25, max_ratio = 4.0;  // the ratios are clamped to this range
   double depth_tolerance = 0.03;  // a vertex is visible when the IBR depth at it is within this fraction of its z

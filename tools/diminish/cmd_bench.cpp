@@ -135,6 +135,7 @@ void addBenchCommand(CLI::App& app) {
   addCodecBench(*bench);
   addBenchCaptureCommand(*bench);  // cmd_bench_capture.cpp
   addBenchRenderCommand(*bench);   // cmd_bench_render.cpp
+  addBenchRunCommand(*bench);      // cmd_bench_run.cpp
 }
 
 }  // namespace diminish::tool

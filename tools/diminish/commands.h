@@ -19,10 +19,13 @@ void addModelCommand(CLI::App& app);    // cmd_model.cpp: model info|verify|expo
 void addReplayCommand(CLI::App& app);   // cmd_replay.cpp: replay a source through the pipeline
 void addSynthCommand(CLI::App& app);    // cmd_synth.cpp: render a synthetic sequence
 void addConfigCommand(CLI::App& app);   // cmd_config.cpp: config --print
-void addBenchCommand(CLI::App& app);    // cmd_bench.cpp: the `bench` group (codec, capture, render)
+void addRunCommand(CLI::App& app);      // cmd_run.cpp: the diminish loop on a recorded sequence
+void addEvalCommand(CLI::App& app);     // cmd_eval.cpp: diminished-reality quality with pasted occluders
+void addBenchCommand(CLI::App& app);    // cmd_bench.cpp: the `bench` group (codec, capture, render, run)
 
 // `bench` members, called from addBenchCommand().
 void addBenchCaptureCommand(CLI::App& bench);  // cmd_bench_capture.cpp: `bench capture`
 void addBenchRenderCommand(CLI::App& bench);   // cmd_bench_render.cpp: `bench render`
+void addBenchRunCommand(CLI::App& bench);      // cmd_bench_run.cpp: `bench run`
 
 }  // namespace diminish::tool

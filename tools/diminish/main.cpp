@@ -31,6 +31,8 @@ int main(int argc, char** argv) {
   addCaptureCommand(app);
   addModelCommand(app);
   addReplayCommand(app);
+  addRunCommand(app);
+  addEvalCommand(app);
   addSynthCommand(app);
   addConfigCommand(app);
   addBenchCommand(app);

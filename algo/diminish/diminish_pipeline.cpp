@@ -1,0 +1,216 @@
+#include "diminish/diminish_pipeline.h"
+
+#include <chrono>
+#include <stdexcept>
+
+#include <opencv2/imgproc.hpp>
+
+#include "diminish/roi.h"
+#include "diminish/scene_up.h"
+
+namespace diminish {
+
+const char* toString(DiminishState state) {
+  switch (state) {
+    case DiminishState::Off: return "off";
+    case DiminishState::Relocalizing: return "relocalizing";
+    case DiminishState::Tracking: return "tracking";
+    case DiminishState::StaleModel: return "stale-model";
+  }
+  return "?";
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double msSince(Clock::time_point& mark) {
+  const Clock::time_point now = Clock::now();
+  const double ms = std::chrono::duration<double, std::milli>(now - mark).count();
+  mark = now;
+  return ms;
+}
+
+CameraIntrinsics checkedCamera(const CameraIntrinsics& camera) {
+  const std::string why = camera.validationError();
+  if (!why.empty()) throw std::invalid_argument("diminish: camera intrinsics are invalid: " + why);
+  return camera;
+}
+
+RenderSettings checkedRender(RenderSettings render) {
+  // The IBR image is composited over the live frame pixel for pixel.
+  if (render.readback_downscale != 1)
+    throw std::invalid_argument("diminish: the renderer must read back at full size (readback_downscale 1)");
+  // The pose of frame t is needed before frame t is drawn: a read-back that lags a frame cannot be used.
+  if (render.readback_pbo) throw std::invalid_argument("diminish: the renderer must not lag a frame (readback_pbo off)");
+  return render;
+}
+
+}  // namespace
+
+DiminishPipeline::DiminishPipeline(const TexturedModel& model, const CameraIntrinsics& camera,
+                                   const DiminishOptions& options, const RenderSettings& render)
+    : model_(model),
+      options_(options),
+      camera_(checkedCamera(camera)),
+      view_(camera_.withoutDistortion()),
+      undistorter_(camera_),
+      tracker_(options.tracking),
+      relocalizer_(options.tracking),
+      photometric_(options.photometric) {
+  if (model.keyframes.empty() || model.triangles.empty())
+    throw std::invalid_argument("diminish: the model has no keyframes or no mesh");
+  renderer_.setModel(model_);
+  renderer_.setSettings(checkedRender(render));
+  relocalizer_.build(model_);
+  photometric_.setModel(model_);
+  compositor_.setBlurRadius(options.blur_radius);
+  up_ = model_.scene_up ? model_.scene_up : estimateSceneUp(model_);
+}
+
+void DiminishPipeline::setRois(std::vector<CylinderRoi> rois) {
+  for (const CylinderRoi& roi : rois) {
+    const std::string why = roiValidationError(roi);
+    if (!why.empty()) throw std::invalid_argument("diminish: bad ROI: " + why);
+  }
+  rois_ = std::move(rois);
+}
+
+std::optional<CylinderRoi> DiminishPipeline::placeRoi(cv::Point2f pixel, double radius_px, double height_px) const {
+  if (!ibr_.valid() || !up_ || state_ == DiminishState::Relocalizing) return std::nullopt;
+  return placeRoiAtPixelSized(pixel, radius_px, height_px, ibr_.depth, ibr_.intrinsics, ibr_.pose, *up_);
+}
+
+void DiminishPipeline::reset() {
+  have_pose_ = false;
+  state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
+  ibr_.frame = -1;
+  stale_run_ = fresh_run_ = 0;
+  photometric_.reset();
+  renderer_.setColourRatios(photometric_.ratios());
+}
+
+void DiminishPipeline::setEnabled(bool enabled) {
+  if (enabled == enabled_) return;
+  enabled_ = enabled;
+  have_pose_ = false;
+  ibr_.frame = -1;
+  stale_run_ = fresh_run_ = 0;
+  state_ = enabled ? DiminishState::Relocalizing : DiminishState::Off;
+}
+
+void DiminishPipeline::renderAt(const WorldToCamera& pose) { renderer_.render(pose, view_, ibr_); }
+
+bool DiminishPipeline::trackFrom(const IbrFrame& reference, TrackingResult& result) {
+  result = tracker_.track(reference.colour, reference.depth, reference.intrinsics, reference.pose, previous_exclude_,
+                          live_grey_, view_);
+  return result.ok;
+}
+
+DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& output_bgr) {
+  DiminishFrameResult result;
+  const DiminishState before = state_;
+  const Clock::time_point start = Clock::now();
+  Clock::time_point mark = start;
+
+  // Undistort into the pinhole view, then the BGR and grey images the stages use.
+  const cv::Mat* undistorted = &frame.image;
+  if (camera_.hasDistortion()) {
+    undistorter_.undistort(frame.image, undistorted_);
+    undistorted = &undistorted_;
+  }
+  if (undistorted->cols != view_.width || undistorted->rows != view_.height)
+    throw std::invalid_argument("diminish: frame size differs from the camera's calibration");
+  if (undistorted->channels() == 1) {
+    cv::cvtColor(*undistorted, live_bgr_, cv::COLOR_GRAY2BGR);
+    undistorted->copyTo(live_grey_);
+  } else {
+    undistorted->copyTo(live_bgr_);
+    cv::cvtColor(*undistorted, live_grey_, cv::COLOR_BGR2GRAY);
+  }
+  result.times.undistort = msSince(mark);
+  if (!enabled_) {
+    live_bgr_.copyTo(output_bgr);
+    result.state = state_;
+    result.state_changed = state_ != before;
+    result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+    return result;
+  }
+
+  // Geometric registration (4.1): track by synthesis from the last IBR image, else relocalize.
+  bool tracked = have_pose_ && ibr_.valid() && trackFrom(ibr_, result.tracking);
+  result.times.tracking = msSince(mark);
+  if (!tracked) {
+    const TrackingResult found = relocalizer_.relocalize(live_grey_, view_, cv::Mat());
+    if (found.ok) {
+      // The keyframe match is coarse: refine it by synthesis against this same frame. The
+      // keyframes this pose needs are made resident first (a relocalization may wait; a tracked
+      // frame never does).
+      renderer_.prefetch(found.pose, view_);
+      renderAt(found.pose);
+      previous_exclude_.setTo(0);
+      if (!rois_.empty()) {
+        compositor_.buildMask(rois_, found.pose, view_);
+        compositor_.mask().copyTo(previous_exclude_);
+      }
+      tracked = trackFrom(ibr_, result.tracking);
+      result.relocalized = tracked;
+      if (!tracked) result.tracking.failure = "relocalized pose failed refinement";
+    } else {
+      result.tracking = found;
+    }
+    result.times.relocalization = msSince(mark);
+  }
+  have_pose_ = tracked;
+  if (!tracked) {
+    state_ = DiminishState::Relocalizing;
+    stale_run_ = fresh_run_ = 0;
+    live_bgr_.copyTo(output_bgr);
+    result.state = state_;
+    result.state_changed = state_ != before;
+    result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+    return result;
+  }
+  pose_ = result.tracking.pose;
+  result.pose = pose_;
+
+  renderAt(pose_);
+  result.times.render = msSince(mark);
+
+  compositor_.buildMask(rois_, pose_, view_);
+  compositor_.mask().copyTo(previous_exclude_);
+  result.roi_pixels = size_t(cv::countNonZero(compositor_.mask()));
+  result.times.mask = msSince(mark);
+
+  // Stale model: the background around the ROI no longer looks like the model.
+  if (!compositor_.empty()) {
+    result.residual = compositor_.surroundResidual(live_bgr_, ibr_.colour, options_.stale_ring_px, options_.stale_threshold);
+    const bool mismatch = result.residual.pixels > 0 && result.residual.outlier_fraction > options_.stale_fraction;
+    stale_run_ = mismatch ? stale_run_ + 1 : 0;
+    fresh_run_ = mismatch ? 0 : fresh_run_ + 1;
+  }
+  if (state_ != DiminishState::StaleModel && stale_run_ >= options_.stale_frames) state_ = DiminishState::StaleModel;
+  else if (state_ == DiminishState::StaleModel && fresh_run_ >= options_.stale_frames) state_ = DiminishState::Tracking;
+  else if (state_ == DiminishState::Relocalizing) state_ = DiminishState::Tracking;
+
+  // Photometric registration (5): the ratios measured now are drawn with the next frame. A
+  // stale model is not measured: its differences are not lighting.
+  if (options_.photometric_registration && state_ == DiminishState::Tracking) {
+    photometric_.update(live_bgr_, ibr_.colour, ibr_.depth, compositor_.mask(), pose_, view_);
+    renderer_.setColourRatios(photometric_.ratios());
+  }
+  result.times.photometric = msSince(mark);
+
+  result.diminished = state_ == DiminishState::Tracking && !compositor_.empty();
+  if (result.diminished)
+    compositor_.composite(live_bgr_, ibr_.colour, output_bgr);
+  else
+    live_bgr_.copyTo(output_bgr);
+  result.times.composite = msSince(mark);
+  result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+  result.state = state_;
+  result.state_changed = state_ != before;
+  return result;
+}
+
+}  // namespace diminish

@@ -1,0 +1,256 @@
+// `diminish bench run`: the whole diminish loop (source -> tracking -> colour ratios -> IBR ->
+// composite -> output), not its stages in isolation. A camera thread delivers the real ViSP cube
+// frames, upscaled to each size, at a fixed rate into a freshest-frame slot (a frame replaced
+// before the loop took it is dropped); the loop thread runs DiminishPipeline and marks each
+// output ready. Latency is frame arrival to output ready. The same harness with the pipeline
+// disabled (undistort and pass through) is the baseline, run in the same invocation.
+// docs/diminish.md holds a run's tables.
+#include <malloc.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "camera/datasets/readers.h"
+#include "diminish/build_config.h"
+#include "diminish/commands.h"
+#include "diminish/roi.h"
+#include "diminish/run_support.h"
+#include "eval/occluder.h"
+
+namespace diminish::tool {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct Options {
+  int frames = 300;
+  double fps = 60;
+  std::vector<std::string> sizes{"640x480", "1280x720"};
+  int capture_end = 56;
+};
+
+struct Percentiles {
+  double median = 0, p99 = 0;
+};
+Percentiles percentiles(std::vector<double> v) {
+  if (v.empty()) return {};
+  std::sort(v.begin(), v.end());
+  return {v[v.size() / 2], v[std::min(v.size() - 1, v.size() * 99 / 100)]};
+}
+
+// One frame slot between the camera thread and the loop: the loop always takes the freshest.
+struct FreshestSlot {
+  std::mutex mutex;
+  std::condition_variable ready;
+  ImageFrame frame;
+  Clock::time_point arrival;
+  bool full = false, done = false;
+  size_t dropped = 0;
+};
+
+struct RunResult {
+  std::vector<double> latency_ms;
+  std::vector<DiminishStageTimes> stages;
+  size_t delivered = 0, processed = 0, dropped = 0, diminished = 0, lost = 0;
+  double seconds = 0;
+};
+
+RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence, const Options& o) {
+  FreshestSlot slot;
+  RunResult result;
+  // Ping-pong through the frames so that the camera never jumps.
+  std::vector<size_t> order;
+  for (size_t i = 0; order.size() < size_t(o.frames); ++i) {
+    const size_t period = 2 * (sequence.size() - 1);
+    const size_t k = i % period;
+    order.push_back(k < sequence.size() ? k : period - k);
+  }
+  const auto interval = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o.fps));
+  const Clock::time_point begin = Clock::now();
+  std::thread camera([&] {
+    for (size_t i = 0; i < order.size(); ++i) {
+      std::this_thread::sleep_until(begin + i * interval);
+      std::lock_guard lock(slot.mutex);
+      if (slot.full) ++slot.dropped;
+      slot.frame.image = sequence[order[i]];  // shares the pixels, as a device buffer would be
+      slot.frame.sequence = i;
+      slot.frame.source_index = int64_t(order[i]);
+      slot.arrival = Clock::now();
+      slot.full = true;
+      slot.ready.notify_one();
+    }
+    std::lock_guard lock(slot.mutex);
+    slot.done = true;
+    slot.ready.notify_one();
+  });
+  ImageFrame frame;
+  cv::Mat output;
+  result.latency_ms.reserve(order.size());
+  result.stages.reserve(order.size());
+  while (true) {
+    Clock::time_point arrival;
+    {
+      std::unique_lock lock(slot.mutex);
+      slot.ready.wait(lock, [&] { return slot.full || slot.done; });
+      if (!slot.full) break;
+      std::swap(frame, slot.frame);
+      arrival = slot.arrival;
+      slot.full = false;
+    }
+    const DiminishFrameResult r = pipeline.process(frame, output);
+    result.latency_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - arrival).count());
+    result.stages.push_back(r.times);
+    ++result.processed;
+    if (r.diminished) ++result.diminished;
+    if (pipeline.enabled() && !r.pose) ++result.lost;
+  }
+  camera.join();
+  result.seconds = std::chrono::duration<double>(Clock::now() - begin).count();
+  result.delivered = order.size();
+  result.dropped = slot.dropped;
+  return result;
+}
+
+cv::Size parseSize(const std::string& text) {
+  int w = 0, h = 0;
+  if (std::sscanf(text.c_str(), "%dx%d", &w, &h) != 2 || w <= 0 || h <= 0)
+    throw std::invalid_argument("--sizes: '" + text + "' is not WIDTHxHEIGHT");
+  return {w, h};
+}
+
+// The model captured at the native size, its keyframes upscaled with the frames.
+TexturedModel resizedModel(const TexturedModel& model, cv::Size size) {
+  TexturedModel out = model;
+  for (Keyframe& kf : out.keyframes) {
+    cv::resize(kf.image, kf.image, size, 0, 0, cv::INTER_LINEAR);
+    kf.intrinsics = kf.intrinsics.resized(size.width, size.height);
+  }
+  return out;
+}
+
+void runBench(const Options& o) {
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);  // keep big buffers off mmap: no page faults per frame
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  const fs::path cube_dir = fs::path(DIMINISH_VISP_IMAGES_DIR) / "cube";
+  const fs::path intrinsics_file = fs::path(DIMINISH_SOURCE_DIR) / "config/demo/visp-cube-intrinsics.txt";
+  auto native = hal::readIntrinsicsText(intrinsics_file, {384, 288});
+  if (!native) throw std::runtime_error(native.error());
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < 80; ++i) {
+    char name[32];
+    std::snprintf(name, sizeof name, "image.%04d.pgm", i);
+    cv::Mat image = cv::imread((cube_dir / name).string(), cv::IMREAD_GRAYSCALE);
+    if (image.empty()) throw std::runtime_error("cannot read " + (cube_dir / name).string() + " (install visp-images-data)");
+    frames.push_back(image);
+  }
+  const Settings& config = settings();
+  const auto gpu = makeGpuContext();
+  const hal::GpuContextInfo& info = gpu->info();
+
+  // Pre-observation on the first frames at the native size.
+  CaptureSession session(*native, config.capture);
+  for (int i = 0; i < o.capture_end; ++i) {
+    ImageFrame f;
+    f.image = frames[size_t(i)];
+    f.sequence = uint64_t(i);
+    f.source_index = i;
+    session.feed(f);
+  }
+  if (session.model().keyframes.empty()) throw std::runtime_error("the capture of the cube sequence never bootstrapped");
+  session.finish();
+  const TexturedModel& captured = session.model();
+
+  std::printf("## diminish bench run\n\nGPU: %s | %s. ViSP cube frames %d..79 (real, upscaled), played ping-pong at %.0f fps into a\n"
+              "freshest-frame slot, %d frames per row; model: %zu keyframes, %zu vertices. Latency = frame arrival to output\n"
+              "ready, ms as median / p99. Stage split: the loop runs on one thread, llvmpipe and OpenCV each use both cores.\n",
+              info.gl_renderer.c_str(), info.gl_version.c_str(), o.capture_end, o.fps, o.frames, captured.keyframes.size(),
+              captured.vertices.size());
+  std::printf("\n| size | run | latency | throughput fps | dropped | diminished | lost |\n|---|---|---|---|---|---|---|\n");
+  struct StageRow {
+    std::string size;
+    RunResult run;
+  };
+  std::vector<StageRow> stage_rows;
+  for (const std::string& text : o.sizes) {
+    const cv::Size size = parseSize(text);
+    const CameraIntrinsics camera = native->resized(size.width, size.height);
+    std::vector<cv::Mat> sequence;
+    for (size_t i = size_t(o.capture_end); i < frames.size(); ++i) {
+      cv::Mat up;
+      cv::resize(frames[i], up, size, 0, 0, cv::INTER_LINEAR);
+      sequence.push_back(up);
+    }
+    const TexturedModel model = resizedModel(captured, size);
+    DiminishPipeline pipeline(model, camera, diminishOptionsFrom(config), renderSettingsFrom(config.render));
+    // An ROI on the table in the middle of the first frame, placed as a user's click would be.
+    cv::Mat out;
+    for (int warm = 0; warm < 3; ++warm) {
+      ImageFrame f;
+      f.image = sequence.front();
+      pipeline.process(f, out);
+    }
+    const auto roi = pipeline.placeRoi({0.5f * size.width, 0.6f * size.height}, 0.12 * size.width, 0.3 * size.height);
+    if (!roi) throw std::runtime_error("could not place the ROI (no pose or no surface at the image centre)");
+    pipeline.setRois({*roi});
+    for (bool enabled : {false, true}) {
+      pipeline.setEnabled(enabled);
+      const RunResult r = drive(pipeline, sequence, o);
+      const Percentiles latency = percentiles(r.latency_ms);
+      std::printf("| %s | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu |\n", text.c_str(), enabled ? "diminish" : "passthrough",
+                  latency.median, latency.p99, double(r.processed) / r.seconds, r.dropped, r.delivered, r.diminished, r.lost);
+      if (enabled) stage_rows.push_back({text, r});
+    }
+  }
+  // The paper's Table 1 layout: 393 fans, 423 keyframes, 640x512, a 2013 laptop GPU.
+  std::printf("\n### Per stage (median ms), in the layout of the paper's Table 1\n\n| stage | paper |");
+  for (const auto& s : stage_rows) std::printf(" %s |", s.size.c_str());
+  std::printf("\n|---|---|");
+  for (size_t i = 0; i < stage_rows.size(); ++i) std::printf("---|");
+  std::printf("\n");
+  const auto row = [&](const char* name, const char* paper, auto pick) {
+    std::printf("| %s | %s |", name, paper);
+    for (const auto& s : stage_rows) {
+      std::vector<double> v;
+      for (const DiminishStageTimes& t : s.run.stages) v.push_back(pick(t));
+      std::printf(" %.2f |", percentiles(v).median);
+    }
+    std::printf("\n");
+  };
+  row("Tracking by synthesis (incl. relocalization)", "45.7", [](const DiminishStageTimes& t) { return t.tracking + t.relocalization; });
+  row("Color ratio estimation", "2.3", [](const DiminishStageTimes& t) { return t.photometric; });
+  row("IBR and synthesis (render + read-back, mask, composite)", "22.2",
+      [](const DiminishStageTimes& t) { return t.render + t.mask + t.composite; });
+  row("Data manipulation (undistort, conversions)", "16.5", [](const DiminishStageTimes& t) { return t.undistort; });
+  row("Total", "86.7", [](const DiminishStageTimes& t) { return t.total; });
+}
+
+}  // namespace
+
+void addBenchRunCommand(CLI::App& bench) {
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = bench.add_subcommand("run", "The whole diminish loop on the real ViSP cube frames: latency, throughput, stages");
+  cmd->add_option("--frames", o->frames, "Frames per row")->check(CLI::Range(10, 100000))->capture_default_str();
+  cmd->add_option("--fps", o->fps, "Rate the camera thread delivers frames at")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
+  cmd->add_option("--sizes", o->sizes, "Frame sizes (the real frames upscaled)")->capture_default_str();
+  cmd->callback([o] {
+    try {
+      runBench(*o);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "diminish: bench run: %s\n", e.what());
+      exitCode() = 1;
+    }
+  });
+}
+
+}  // namespace diminish::tool

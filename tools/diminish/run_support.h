@@ -1,0 +1,47 @@
+// What `diminish capture`, `run`, `eval` and `bench run` share: settings mapped onto the algo/
+// option structs, a GPU context from [gpu], an in-memory capture from a source, whole-model
+// writes, and the side-by-side picture.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "camera/camera_source.h"
+#include "capture/capture_session.h"
+#include "diminish/diminish_pipeline.h"
+#include "gpu/gpu_context.h"
+#include "render/ibr_renderer.h"
+#include "settings.h"
+
+namespace diminish::tool {
+
+RenderSettings renderSettingsFrom(const RenderConfig& config);
+DiminishOptions diminishOptionsFrom(const Settings& settings);
+
+// The one GL context of the process, from [gpu]; throws std::runtime_error naming what was tried.
+std::unique_ptr<hal::GpuContext> makeGpuContext();
+
+// Writes the whole model to `path` atomically (a temporary file renamed over it).
+void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity);
+
+struct CapturedModel {
+  TexturedModel model;
+  std::vector<TrackedPose> trajectory;  // the capture's own pose of every tracked frame
+  size_t frames = 0;                    // frames fed
+  std::string message;                  // the capture summary
+};
+// Pre-observation of every frame `source` plays (paper 3.1-3.3), in memory, with bundle
+// adjustment as configured. Throws std::runtime_error when it never bootstraps.
+CapturedModel captureFromSource(hal::CameraSource& source, const CameraIntrinsics& intrinsics,
+                                const CaptureOptions& options);
+
+// Panels (BGR or grey, resized to the first one's height) side by side with a label on each.
+void sideBySide(const std::vector<const cv::Mat*>& panels, const std::vector<std::string>& labels, cv::Mat& out);
+
+// "x,y[,z...]" into numbers; throws std::invalid_argument naming `what` when the count differs.
+std::vector<double> parseNumbers(const std::string& text, size_t count, const std::string& what);
+
+}  // namespace diminish::tool
