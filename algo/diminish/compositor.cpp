@@ -159,6 +159,47 @@ RoiCompositor::Residual RoiCompositor::surroundResidual(const cv::Mat& live_bgr,
     result.mean_abs = sum / static_cast<double>(result.pixels);
     result.outlier_fraction = static_cast<double>(outliers) / static_cast<double>(result.pixels);
   }
+
+  // Local zero-mean normalised cross-correlation over the ring's bounding box (9x9 windows).
+  const cv::Rect& box = ring_bounds_;
+  live_grey_.create(box.size(), CV_32F);
+  ibr_grey_.create(box.size(), CV_32F);
+  for (int y = 0; y < box.height; ++y) {
+    const cv::Vec4b* ibr = ibr_bgra.ptr<cv::Vec4b>(box.y + y) + box.x;
+    const cv::Vec3b* live = live_bgr.ptr<cv::Vec3b>(box.y + y) + box.x;
+    float* lg = live_grey_.ptr<float>(y);
+    float* ig = ibr_grey_.ptr<float>(y);
+    for (int x = 0; x < box.width; ++x) {
+      lg[x] = 0.114f * live[x][0] + 0.587f * live[x][1] + 0.299f * live[x][2];
+      ig[x] = 0.114f * ibr[x][0] + 0.587f * ibr[x][1] + 0.299f * ibr[x][2];
+    }
+  }
+  const cv::Size window(9, 9);
+  cv::boxFilter(live_grey_, mean_live_, CV_32F, window);
+  cv::boxFilter(ibr_grey_, mean_ibr_, CV_32F, window);
+  cv::multiply(live_grey_, live_grey_, product_);
+  cv::boxFilter(product_, mean_ll_, CV_32F, window);
+  cv::multiply(ibr_grey_, ibr_grey_, product_);
+  cv::boxFilter(product_, mean_ii_, CV_32F, window);
+  cv::multiply(live_grey_, ibr_grey_, product_);
+  cv::boxFilter(product_, mean_li_, CV_32F, window);
+  size_t changed = 0;
+  constexpr float kMinVariance = 16.0f;  // (4 grey levels)^2
+  for (int y = 0; y < box.height; ++y) {
+    const uint8_t* ring = ring_.ptr<uint8_t>(box.y + y) + box.x;
+    const float *ml = mean_live_.ptr<float>(y), *mi = mean_ibr_.ptr<float>(y), *ll = mean_ll_.ptr<float>(y),
+                *ii = mean_ii_.ptr<float>(y), *li = mean_li_.ptr<float>(y);
+    for (int x = 0; x < box.width; ++x) {
+      if (!ring[x]) continue;
+      const float var_l = ll[x] - ml[x] * ml[x], var_i = ii[x] - mi[x] * mi[x];
+      if (var_l < kMinVariance && var_i < kMinVariance) continue;
+      ++result.textured;
+      const float cov = li[x] - ml[x] * mi[x];
+      const float ncc = cov / std::sqrt(std::max(var_l, 1.0f) * std::max(var_i, 1.0f));
+      if (ncc < 0.5f) ++changed;
+    }
+  }
+  if (result.textured) result.structure_change = static_cast<double>(changed) / static_cast<double>(result.textured);
   return result;
 }
 

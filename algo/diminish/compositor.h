@@ -40,9 +40,16 @@ class RoiCompositor {
   // `threshold` grey levels; ring pixels counted.
   // The ring is the pixels with alpha 0 within `ring_px` (Chebyshev distance) of the blended region. Grey is
   // 0.299 R + 0.587 G + 0.114 B. All zero when the mask is empty.
+  // structure_change: of the ring pixels where either image has texture (local standard deviation
+  // above 4 grey levels in a 9x9 window), the fraction whose zero-mean normalised cross-correlation
+  // between live and IBR in that window is below 0.5. It ignores gain and offset, so a lighting
+  // change (which the colour ratios also absorb) leaves it low, while moved furniture raises it
+  // even after the colour ratios have adapted to the new intensities.
   struct Residual {
     double mean_abs = 0, outlier_fraction = 0;
     size_t pixels = 0;
+    double structure_change = 0;
+    size_t textured = 0;
   };
   Residual surroundResidual(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, int ring_px = 16, int threshold = 40);
   const cv::Mat& ring() const { return ring_; }  // CV_8U 255 on the last surroundResidual's ring pixels (covered)
@@ -53,6 +60,7 @@ class RoiCompositor {
   int blur_radius_ = 8;
   bool empty_ = true;
   cv::Mat mask_, dilated_, alpha_, outer_, ring_;
+  cv::Mat live_grey_, ibr_grey_, product_, mean_live_, mean_ibr_, mean_ll_, mean_ii_, mean_li_;  // structure_change
   cv::Rect roi_bounds_, blend_bounds_, ring_bounds_;
   cv::Mat blur_kernel_, ring_kernel_;  // square structuring elements, rebuilt when their size changes
   int ring_kernel_radius_ = -1;

@@ -113,14 +113,18 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   const Clock::time_point start = Clock::now();
   Clock::time_point mark = start;
 
+  if (frame.image.cols != camera_.width || frame.image.rows != camera_.height)
+    throw std::invalid_argument("diminish: a " + std::to_string(frame.image.cols) + "x" + std::to_string(frame.image.rows) +
+                                " frame from a camera calibrated at " + std::to_string(camera_.width) + "x" +
+                                std::to_string(camera_.height));
+  if (frame.image.type() != CV_8UC1 && frame.image.type() != CV_8UC3)
+    throw std::invalid_argument("diminish: frames must be 8-bit grey or BGR");
   // Undistort into the pinhole view, then the BGR and grey images the stages use.
   const cv::Mat* undistorted = &frame.image;
   if (camera_.hasDistortion()) {
     undistorter_.undistort(frame.image, undistorted_);
     undistorted = &undistorted_;
   }
-  if (undistorted->cols != view_.width || undistorted->rows != view_.height)
-    throw std::invalid_argument("diminish: frame size differs from the camera's calibration");
   if (undistorted->channels() == 1) {
     cv::cvtColor(*undistorted, live_bgr_, cv::COLOR_GRAY2BGR);
     undistorted->copyTo(live_grey_);
@@ -184,8 +188,8 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
 
   // Stale model: the background around the ROI no longer looks like the model.
   if (!compositor_.empty()) {
-    result.residual = compositor_.surroundResidual(live_bgr_, ibr_.colour, options_.stale_ring_px, options_.stale_threshold);
-    const bool mismatch = result.residual.pixels > 0 && result.residual.outlier_fraction > options_.stale_fraction;
+    result.residual = compositor_.surroundResidual(live_bgr_, ibr_.colour, options_.stale_ring_px);
+    const bool mismatch = result.residual.textured > 0 && result.residual.structure_change > options_.stale_fraction;
     stale_run_ = mismatch ? stale_run_ + 1 : 0;
     fresh_run_ = mismatch ? 0 : fresh_run_ + 1;
   }

@@ -41,11 +41,11 @@ struct DiminishOptions {
   PhotometricOptions photometric;
   bool photometric_registration = true;  // section 5; off: the IBR is pasted as captured
   int blur_radius = 8;                   // box blur of the ROI mask (the soft border of 4.2)
-  // Stale model: the fraction of pixels in the ring around the ROI that differ from the corrected
-  // IBR by more than stale_threshold grey levels; above stale_fraction for stale_frames frames in a
-  // row the model is declared stale, and below it for as many frames it is trusted again.
-  int stale_threshold = 40;
-  double stale_fraction = 0.4;
+  // Stale model: in the ring around the ROI, the fraction of textured pixels whose local
+  // correlation with the IBR is lost (RoiCompositor::Residual::structure_change; blind to
+  // lighting); above stale_fraction for stale_frames frames in a row the model is declared stale,
+  // and below it for as many frames it is trusted again.
+  double stale_fraction = 0.5;
   int stale_frames = 10;
   int stale_ring_px = 16;
 };

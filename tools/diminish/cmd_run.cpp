@@ -127,7 +127,7 @@ class Outputs {
     csv_.open(root_ / "frames.csv");
     if (!csv_) throw std::runtime_error("cannot write " + (root_ / "frames.csv").string());
     csv_ << "index,state,diminished,relocalized,corners,inliers,rms_px,failure,tx,ty,tz,qx,qy,qz,qw,roi_pixels,"
-            "stale_fraction,undistort_ms,tracking_ms,relocalization_ms,render_ms,mask_ms,photometric_ms,composite_ms,"
+            "stale_change,undistort_ms,tracking_ms,relocalization_ms,render_ms,mask_ms,photometric_ms,composite_ms,"
             "total_ms,psnr_roi_db\n";
   }
 
@@ -139,7 +139,7 @@ class Outputs {
                   t.render, t.mask, t.photometric, t.composite, t.total);
     csv_ << index << ',' << toString(r.state) << ',' << r.diminished << ',' << r.relocalized << ',' << r.tracking.corners
          << ',' << r.tracking.inliers << ',' << r.tracking.rms_px << ',' << (r.tracking.ok ? "" : r.tracking.failure) << ','
-         << poseColumns(r.pose) << ',' << r.roi_pixels << ',' << r.residual.outlier_fraction << ',' << times << ','
+         << poseColumns(r.pose) << ',' << r.roi_pixels << ',' << r.residual.structure_change << ',' << times << ','
          << (std::isfinite(psnr) ? std::to_string(psnr) : "") << '\n';
     std::vector<const cv::Mat*> panels{&input, &output};
     std::vector<std::string> labels{"input", "diminished"};

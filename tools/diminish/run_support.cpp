@@ -47,7 +47,6 @@ DiminishOptions diminishOptionsFrom(const Settings& settings) {
   o.photometric.patch = c.patch_px;
   o.photometric.smoothing = c.ratio_smoothing;
   o.blur_radius = c.blur_radius_px;
-  o.stale_threshold = c.stale_threshold;
   o.stale_fraction = c.stale_fraction;
   o.stale_frames = c.stale_frames;
   return o;

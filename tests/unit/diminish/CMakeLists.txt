@@ -14,3 +14,6 @@ target_link_libraries(test_roi PRIVATE diminish_roi diminish_render diminish_cap
 diminish_add_test(test_roi_gpu SOURCES test_photometric_gpu.cpp LABELS unit)
 target_link_libraries(test_roi_gpu PRIVATE diminish_roi diminish_render diminish_hal_gpu)
 target_include_directories(test_roi_gpu PRIVATE ${PROJECT_SOURCE_DIR}/tests/unit/render)
+# The whole loop on the real ViSP cube video: a pasted box removed, and the fail-safes.
+diminish_add_test(test_diminish_pipeline SOURCES test_diminish_pipeline.cpp LABELS unit)
+target_link_libraries(test_diminish_pipeline PRIVATE diminish_dr diminish_eval diminish_hal_gpu)

@@ -723,6 +723,20 @@ TEST(RoiCompositorTest, SurroundResidualSeesAStaleModelAroundTheRoi) {
               same.pixels, stale.mean_abs, stale.outlier_fraction);
   EXPECT_GT(stale.mean_abs, 50);
   EXPECT_GT(stale.outlier_fraction, 0.8);
+  // Structure: the same scene under other light (gain and offset) still correlates; other
+  // content around the ROI (furniture moved) does not, whatever its brightness.
+  EXPECT_LT(same.structure_change, 0.01);
+  EXPECT_GT(same.textured, same.pixels / 2);
+  cv::Mat relit;
+  scene.convertTo(relit, -1, 0.6, 30);
+  relit.setTo(cv::Scalar(0, 0, 255), compositor.mask());
+  const auto lit = compositor.surroundResidual(relit, ibr, 16, 40);
+  EXPECT_LT(lit.structure_change, 0.05) << "a lighting change is not a stale model";
+  cv::Mat moved = pattern({640, 480}, 11);
+  const auto other = compositor.surroundResidual(moved, ibr, 16, 40);
+  EXPECT_GT(other.structure_change, 0.6);
+  std::printf("structure change: same %.3f, relit %.3f, other content %.3f\n", same.structure_change, lit.structure_change,
+              other.structure_change);
   // Pixels the IBR does not cover are not counted.
   cv::Mat half = ibr.clone();
   half.colRange(0, 320).setTo(cv::Scalar::all(0));

@@ -1,0 +1,259 @@
+// The whole diminish loop (algo/diminish/diminish_pipeline.h) on the real ViSP cube video: a
+// model captured on frames 0..55, a textured 3D box pasted into frames 56..79 at a fixed place in
+// the scene, and the fail-safes: a frame that cannot be tracked, a hand passing through, a scene
+// that changed since the capture, diminishing switched off.
+#include <cmath>
+#include <optional>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
+
+#include "../render/gpu_test_support.h"
+#include "capture/capture_session.h"
+#include "diminish/diminish_pipeline.h"
+#include "diminish/roi.h"
+#include "eval/dr_metrics.h"
+#include "eval/occluder.h"
+#include "test_tracking_data.h"
+
+using namespace diminish;
+using namespace diminish::test;
+
+namespace {
+
+constexpr int kCaptureEnd = 56;  // frames 0..55 pre-observed, 56..79 diminished
+
+struct HeldOut {
+  TexturedModel model;
+  CameraIntrinsics camera;
+  std::vector<cv::Mat> clean;                // frames 56..79 as recorded
+  std::vector<std::optional<WorldToCamera>> clean_poses;  // tracked by the pipeline on the clean frames
+  eval::BoxOccluder box;
+  std::vector<cv::Mat> occluded, box_masks;  // the box pasted; its mask in the undistorted view
+  std::string why_not;
+};
+
+ImageFrame frameOf(const cv::Mat& image, size_t i) {
+  ImageFrame f;
+  f.image = image;
+  f.sequence = i;
+  f.source_index = int64_t(kCaptureEnd + i);
+  return f;
+}
+
+const HeldOut& heldOut() {
+  static HeldOut h = [] {
+    HeldOut h;
+    const CubeVideo video = loadCubeVideo();
+    if (!video.why_not.empty()) {
+      h.why_not = video.why_not;
+      return h;
+    }
+    std::string why;
+    if (!gpuContext().makeCurrent(&why)) {
+      h.why_not = why;
+      return h;
+    }
+    h.camera = video.intrinsics;
+    CaptureSession session(video.intrinsics, CaptureOptions{});
+    for (int i = 0; i < kCaptureEnd; ++i) {
+      ImageFrame f;
+      f.image = video.frames[size_t(i)];
+      f.sequence = uint64_t(i);
+      f.timestamp_ns = i * kFrameIntervalNs;
+      session.feed(f);
+    }
+    session.finish();
+    h.model = session.model();
+    for (size_t i = kCaptureEnd; i < video.frames.size(); ++i) h.clean.push_back(video.frames[i]);
+    // A clean pass gives the poses the box is pasted with, and the surface it stands on.
+    DiminishPipeline clean(h.model, h.camera, DiminishOptions{}, RenderSettings{});
+    cv::Mat out;
+    std::optional<CylinderRoi> base;
+    for (size_t i = 0; i < h.clean.size(); ++i) {
+      const DiminishFrameResult r = clean.process(frameOf(h.clean[i], i), out);
+      h.clean_poses.push_back(r.pose);
+      if (r.pose && !base) base = clean.placeRoi({270, 200}, 35, 90);
+    }
+    if (!base) {
+      h.why_not = "the clean pass placed no box";
+      return h;
+    }
+    h.box.base_centre = base->base_centre;
+    h.box.up = base->axis;
+    const Eigen::Vector3d right = h.clean_poses.front().value_or(WorldToCamera{}).rotation.row(0).transpose();
+    h.box.forward = (right - right.dot(h.box.up) * h.box.up).normalized();
+    h.box.width = 2 * base->radius;
+    h.box.depth = 1.4 * base->radius;
+    h.box.height = base->height;
+    const CameraIntrinsics view = h.camera.withoutDistortion();
+    for (size_t i = 0; i < h.clean.size(); ++i) {
+      cv::Mat occluded = h.clean[i].clone(), raw_mask, mask, scratch = cv::Mat::zeros(view.height, view.width, CV_8U);
+      if (h.clean_poses[i]) {
+        eval::renderOccluder(h.box, *h.clean_poses[i], h.camera, occluded, raw_mask);
+        eval::renderOccluder(h.box, *h.clean_poses[i], view, scratch, mask);
+      } else {
+        mask = cv::Mat::zeros(view.height, view.width, CV_8U);
+      }
+      h.occluded.push_back(occluded);
+      h.box_masks.push_back(mask);
+    }
+    return h;
+  }();
+  return h;
+}
+
+class DiminishLoop : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const HeldOut& h = heldOut();
+    if (!h.why_not.empty()) GTEST_SKIP() << h.why_not;
+    std::string why;
+    ASSERT_TRUE(gpuContext().makeCurrent(&why)) << why;
+    undistort_.emplace(h.camera);
+  }
+  cv::Mat undistorted(const cv::Mat& raw) {
+    cv::Mat out, bgr;
+    undistort_->undistort(raw, out);
+    cv::cvtColor(out, bgr, cv::COLOR_GRAY2BGR);
+    return bgr;
+  }
+  std::optional<ImageUndistorter> undistort_;
+};
+
+}  // namespace
+
+TEST_F(DiminishLoop, RemovesAPastedBoxAndRestoresTheSceneBehindIt) {
+  const HeldOut& h = heldOut();
+  DiminishPipeline pipeline(h.model, h.camera, DiminishOptions{}, RenderSettings{});
+  pipeline.setRois({eval::boundingCylinder(h.box, 0.15)});
+  eval::RestorationScorer output_score, input_score;
+  cv::Mat out;
+  size_t diminished = 0, untracked = 0;
+  for (size_t i = 0; i < h.occluded.size(); ++i) {
+    const DiminishFrameResult r = pipeline.process(frameOf(h.occluded[i], i), out);
+    ASSERT_EQ(out.size(), cv::Size(h.camera.width, h.camera.height));
+    if (!r.pose) ++untracked;
+    if (r.diminished) ++diminished;
+    if (cv::countNonZero(h.box_masks[i]) == 0) continue;
+    const cv::Mat truth = undistorted(h.clean[i]);
+    output_score.add(out, truth, h.box_masks[i]);
+    input_score.add(undistorted(h.occluded[i]), truth, h.box_masks[i]);
+  }
+  const auto restored = output_score.result(), input = input_score.result();
+  std::printf("cube 56..79: box PSNR %.2f dB (input %.2f dB), SSIM %.3f; %zu diminished, %zu untracked\n", restored.psnr_mask,
+              input.psnr_mask, restored.ssim_mask, diminished, untracked);
+  EXPECT_LE(untracked, 1u);  // at most the first frame, while relocalizing
+  EXPECT_GE(diminished, h.occluded.size() - 1);
+  EXPECT_GT(restored.psnr_mask, 20.0);
+  EXPECT_GT(restored.psnr_mask, input.psnr_mask + 10.0);
+  EXPECT_GT(restored.ssim_mask, 0.8);
+}
+
+TEST_F(DiminishLoop, PassesTheLiveFrameThroughWhileLostAndRecovers) {
+  const HeldOut& h = heldOut();
+  DiminishPipeline pipeline(h.model, h.camera, DiminishOptions{}, RenderSettings{});
+  pipeline.setRois({eval::boundingCylinder(h.box, 0.15)});
+  cv::Mat out, noise(h.camera.height, h.camera.width, CV_8U);
+  cv::RNG rng(7);
+  size_t after_noise_lost = 0;
+  for (size_t i = 0; i < h.occluded.size(); ++i) {
+    const bool unrelated = i >= 8 && i < 11;  // the camera turned away
+    if (unrelated) rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+    const DiminishFrameResult r = pipeline.process(frameOf(unrelated ? noise : h.occluded[i], i), out);
+    if (unrelated) {
+      EXPECT_FALSE(r.diminished) << "frame " << i;
+      EXPECT_EQ(r.state, DiminishState::Relocalizing);
+      EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0) << "a lost frame must be the live frame";
+      EXPECT_STRNE(r.tracking.failure, "");
+    } else if (i >= 11 && !r.pose) {
+      ++after_noise_lost;
+    }
+  }
+  EXPECT_LE(after_noise_lost, 1u) << "relocalization should bring the pose back at once";
+  EXPECT_EQ(pipeline.state(), DiminishState::Tracking);
+}
+
+TEST_F(DiminishLoop, AHandPassingThroughDoesNotBreakTracking) {
+  const HeldOut& h = heldOut();
+  DiminishPipeline pipeline(h.model, h.camera, DiminishOptions{}, RenderSettings{});
+  pipeline.setRois({eval::boundingCylinder(h.box, 0.15)});
+  cv::Mat out;
+  size_t lost = 0;
+  for (size_t i = 0; i < h.occluded.size(); ++i) {
+    cv::Mat frame = h.occluded[i].clone();
+    if (i >= 6 && i < 14) {  // a dark "hand" sweeps across the left of the image, outside the ROI
+      const int x = int(20 + 15 * (i - 6));
+      cv::ellipse(frame, {x, 150}, {45, 90}, 20, 0, 360, cv::Scalar(40), cv::FILLED);
+    }
+    const DiminishFrameResult r = pipeline.process(frameOf(frame, i), out);
+    if (i > 0 && !r.pose) ++lost;
+  }
+  EXPECT_EQ(lost, 0u);
+}
+
+TEST_F(DiminishLoop, AStaleModelFallsBackToTheLiveFrameAndRecovers) {
+  const HeldOut& h = heldOut();
+  DiminishOptions options;
+  options.stale_frames = 4;
+  DiminishPipeline pipeline(h.model, h.camera, options, RenderSettings{});
+  const CylinderRoi roi = eval::boundingCylinder(h.box, 0.15);
+  pipeline.setRois({roi});
+  const CameraIntrinsics view = h.camera.withoutDistortion();
+  cv::Mat out;
+  std::vector<DiminishState> states;
+  for (size_t i = 0; i < h.clean.size(); ++i) {
+    cv::Mat frame = h.clean[i].clone();
+    const bool changed = i >= 6 && i < 16;  // something moved around the object since the capture
+    if (changed && h.clean_poses[i]) {
+      cv::Mat ring = cv::Mat::zeros(view.height, view.width, CV_8U);
+      rasterizeRoi(roi, *h.clean_poses[i], view, ring);
+      cv::dilate(ring, ring, cv::getStructuringElement(cv::MORPH_RECT, {81, 81}));
+      cv::Mat flipped;
+      cv::flip(frame, flipped, -1);
+      flipped.copyTo(frame, ring);
+    }
+    const DiminishFrameResult r = pipeline.process(frameOf(frame, i), out);
+    states.push_back(r.state);
+    if (r.state == DiminishState::StaleModel) {
+      EXPECT_FALSE(r.diminished);
+      EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0);
+    }
+  }
+  const auto stale_at = std::find(states.begin(), states.end(), DiminishState::StaleModel);
+  ASSERT_NE(stale_at, states.end()) << "the changed scene was never noticed";
+  EXPECT_LE(stale_at - states.begin(), 6 + options.stale_frames + 1);
+  EXPECT_EQ(states.back(), DiminishState::Tracking) << "the model matches again once the change is gone";
+  EXPECT_EQ(std::count(states.begin(), states.begin() + 6, DiminishState::StaleModel), 0);
+}
+
+TEST_F(DiminishLoop, SwitchedOffItOnlyUndistorts) {
+  const HeldOut& h = heldOut();
+  DiminishPipeline pipeline(h.model, h.camera, DiminishOptions{}, RenderSettings{});
+  pipeline.setRois({eval::boundingCylinder(h.box, 0.15)});
+  pipeline.setEnabled(false);
+  cv::Mat out;
+  const DiminishFrameResult r = pipeline.process(frameOf(h.occluded[3], 3), out);
+  EXPECT_EQ(r.state, DiminishState::Off);
+  EXPECT_FALSE(r.diminished);
+  EXPECT_EQ(cv::norm(out, undistorted(h.occluded[3]), cv::NORM_INF), 0);
+  pipeline.setEnabled(true);
+  for (size_t i = 4; i < 8; ++i) pipeline.process(frameOf(h.occluded[i], i), out);
+  EXPECT_EQ(pipeline.state(), DiminishState::Tracking);
+}
+
+TEST_F(DiminishLoop, RefusesBadInput) {
+  const HeldOut& h = heldOut();
+  DiminishPipeline pipeline(h.model, h.camera, DiminishOptions{}, RenderSettings{});
+  cv::Mat out, small(100, 100, CV_8U, cv::Scalar(0));
+  EXPECT_THROW(pipeline.process(frameOf(small, 0), out), std::invalid_argument);
+  CylinderRoi bad;
+  bad.radius = -1;
+  EXPECT_THROW(pipeline.setRois({bad}), std::invalid_argument);
+  TexturedModel empty;
+  EXPECT_THROW(DiminishPipeline(empty, h.camera, DiminishOptions{}, RenderSettings{}), std::invalid_argument);
+  RenderSettings lagging;
+  lagging.readback_pbo = true;
+  EXPECT_THROW(DiminishPipeline(h.model, h.camera, DiminishOptions{}, lagging), std::invalid_argument);
+}
