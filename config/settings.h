@@ -58,6 +58,8 @@ struct DiminishConfig {
   int patch_px = 15;               // w of equation (5)
   double ratio_smoothing = 0.8;    // weight of a new colour-ratio measurement (0.8: measured on `diminish eval`)
   int blur_radius_px = 8;          // soft border of the ROI mask
+  int tracking_downscale = 0;      // tracking by synthesis on images shrunk by this (1, 2, 4; 0 = auto)
+  bool background_photometric = true;  // colour ratios on a worker thread, off the frame path
   double stale_fraction = 0.5;     // of textured pixels around the ROI that no longer correlate with the model
   int stale_frames = 10;
 };

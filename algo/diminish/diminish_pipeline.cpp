@@ -66,6 +66,76 @@ DiminishPipeline::DiminishPipeline(const TexturedModel& model, const CameraIntri
   photometric_.setModel(model_);
   compositor_.setBlurRadius(options.blur_radius);
   up_ = model_.scene_up ? model_.scene_up : estimateSceneUp(model_);
+  int f = options.tracking_downscale;
+  if (f == 0) {
+    f = 1;
+    while (f < 4 && view_.width / (2 * f) >= DiminishOptions::kMinTrackingWidth && view_.width % (2 * f) == 0 &&
+           view_.height % (2 * f) == 0)
+      f *= 2;
+  }
+  if (f != 1 && f != 2 && f != 4) throw std::invalid_argument("diminish: tracking_downscale must be 0 (auto), 1, 2 or 4");
+  options_.tracking_downscale = f;
+  if (view_.width % f || view_.height % f)
+    throw std::invalid_argument("diminish: the image size must be divisible by tracking_downscale");
+  track_view_ = f == 1 ? view_ : view_.resized(view_.width / f, view_.height / f);
+  if (options.background_photometric) photo_thread_ = std::thread([this] { photometricLoop(); });
+}
+
+DiminishPipeline::~DiminishPipeline() {
+  if (photo_thread_.joinable()) {
+    {
+      std::lock_guard lock(photo_mutex_);
+      photo_quit_ = true;
+    }
+    photo_wake_.notify_one();
+    photo_thread_.join();
+  }
+}
+
+void DiminishPipeline::photometricLoop() {
+  std::unique_lock lock(photo_mutex_);
+  while (true) {
+    photo_wake_.wait(lock, [this] { return photo_pending_ || photo_quit_; });
+    if (photo_quit_) return;
+    photo_pending_ = false;
+    photo_busy_ = true;
+    lock.unlock();
+    const Clock::time_point begin = Clock::now();
+    photometric_.update(photo_live_, photo_ibr_, photo_depth_, photo_mask_, photo_pose_, view_);
+    const double ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+    lock.lock();
+    photo_update_ms_ = ms;
+    photo_busy_ = false;
+    photo_ratios_new_ = true;
+    photo_done_.notify_all();
+  }
+}
+
+void DiminishPipeline::startPhotometric() {
+  if (!photo_thread_.joinable()) {
+    photometric_.update(live_bgr_, ibr_.colour, ibr_.depth, compositor_.mask(), pose_, view_);
+    renderer_.setColourRatios(photometric_.ratios());
+    return;
+  }
+  std::lock_guard lock(photo_mutex_);
+  // The worker is idle here (finishPhotometric ran before this frame's render).
+  live_bgr_.copyTo(photo_live_);
+  ibr_.colour.copyTo(photo_ibr_);
+  ibr_.depth.copyTo(photo_depth_);
+  compositor_.mask().copyTo(photo_mask_);
+  photo_pose_ = pose_;
+  photo_pending_ = true;
+  photo_wake_.notify_one();
+}
+
+void DiminishPipeline::finishPhotometric() {
+  if (!photo_thread_.joinable()) return;
+  std::unique_lock lock(photo_mutex_);
+  photo_done_.wait(lock, [this] { return !photo_pending_ && !photo_busy_; });
+  if (photo_ratios_new_) {
+    renderer_.setColourRatios(photometric_.ratios());
+    photo_ratios_new_ = false;
+  }
 }
 
 void DiminishPipeline::setRois(std::vector<CylinderRoi> rois) {
@@ -82,6 +152,7 @@ std::optional<CylinderRoi> DiminishPipeline::placeRoi(cv::Point2f pixel, double 
 }
 
 void DiminishPipeline::reset() {
+  finishPhotometric();
   have_pose_ = false;
   state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
   ibr_.frame = -1;
@@ -99,11 +170,25 @@ void DiminishPipeline::setEnabled(bool enabled) {
   state_ = enabled ? DiminishState::Relocalizing : DiminishState::Off;
 }
 
-void DiminishPipeline::renderAt(const WorldToCamera& pose) { renderer_.render(pose, view_, ibr_); }
+void DiminishPipeline::renderAt(const WorldToCamera& pose) {
+  finishPhotometric();  // the last frame's ratios are drawn with this one; ibr_ is ours again
+  renderer_.render(pose, view_, ibr_);
+}
 
 bool DiminishPipeline::trackFrom(const IbrFrame& reference, TrackingResult& result) {
-  result = tracker_.track(reference.colour, reference.depth, reference.intrinsics, reference.pose, previous_exclude_,
-                          live_grey_, view_);
+  if (options_.tracking_downscale == 1) {
+    result = tracker_.track(reference.colour, reference.depth, reference.intrinsics, reference.pose, previous_exclude_,
+                            live_grey_, view_);
+    return result.ok;
+  }
+  const cv::Size size(track_view_.width, track_view_.height);
+  cv::resize(reference.colour, track_colour_, size, 0, 0, cv::INTER_AREA);
+  cv::resize(reference.depth, track_depth_, size, 0, 0, cv::INTER_NEAREST);  // never a depth between two surfaces
+  if (previous_exclude_.empty())
+    track_exclude_.release();
+  else
+    cv::resize(previous_exclude_, track_exclude_, size, 0, 0, cv::INTER_AREA);  // any ROI pixel excludes
+  result = tracker_.track(track_colour_, track_depth_, track_view_, reference.pose, track_exclude_, live_grey_, view_);
   return result.ok;
 }
 
@@ -199,18 +284,19 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
 
   // Photometric registration (5): the ratios measured now are drawn with the next frame. A
   // stale model is not measured: its differences are not lighting.
-  if (options_.photometric_registration && state_ == DiminishState::Tracking) {
-    photometric_.update(live_bgr_, ibr_.colour, ibr_.depth, compositor_.mask(), pose_, view_);
-    renderer_.setColourRatios(photometric_.ratios());
-  }
-  result.times.photometric = msSince(mark);
-
   result.diminished = state_ == DiminishState::Tracking && !compositor_.empty();
   if (result.diminished)
     compositor_.composite(live_bgr_, ibr_.colour, output_bgr);
   else
     live_bgr_.copyTo(output_bgr);
   result.times.composite = msSince(mark);
+
+  if (options_.photometric_registration && state_ == DiminishState::Tracking) startPhotometric();
+  result.times.photometric = msSince(mark);  // in the background: handing the images over
+  if (photo_thread_.joinable()) {
+    std::lock_guard lock(photo_mutex_);
+    result.times.photometric_background = photo_update_ms_;
+  }
   result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
   result.state = state_;
   result.state_changed = state_ != before;

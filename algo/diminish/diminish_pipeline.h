@@ -10,7 +10,10 @@
 // a pipeline and the GL context it renders with.
 #pragma once
 
+#include <condition_variable>
 #include <cstdint>
+#include <mutex>
+#include <thread>
 #include <optional>
 #include <vector>
 
@@ -41,6 +44,15 @@ struct DiminishOptions {
   PhotometricOptions photometric;
   bool photometric_registration = true;  // section 5; off: the IBR is pasted as captured
   int blur_radius = 8;                   // box blur of the ROI mask (the soft border of 4.2)
+  // Tracking by synthesis runs on the IBR image and the live frame shrunk by this factor (1, 2
+  // or 4): LK and the corners cost a quarter at 2 (the paper tracked on quarter-size images).
+  // 0: the largest factor that leaves at least kMinTrackingWidth pixels across (accuracy falls
+  // below that: on the 384-pixel cube, half size lost 2 dB inside the ROI).
+  int tracking_downscale = 0;
+  static constexpr int kMinTrackingWidth = 320;
+  // The colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted
+  // and tracked (they are drawn from frame t+1 on either way); off: in line, after the composite.
+  bool background_photometric = true;
   // Stale model: in the ring around the ROI, the fraction of textured pixels whose local
   // correlation with the IBR is lost (RoiCompositor::Residual::structure_change; blind to
   // lighting); above stale_fraction for stale_frames frames in a row the model is declared stale,
@@ -51,8 +63,10 @@ struct DiminishOptions {
 };
 
 struct DiminishStageTimes {  // milliseconds, this frame
-  double undistort = 0, tracking = 0, relocalization = 0, render = 0, mask = 0, photometric = 0, composite = 0,
-         total = 0;
+  double undistort = 0, tracking = 0, relocalization = 0, render = 0, mask = 0, composite = 0;
+  double photometric = 0;             // on the frame path: the update in line, or handing it to the worker
+  double photometric_background = 0;  // the worker's last update (off the frame path), when it runs
+  double total = 0;
 };
 
 struct DiminishFrameResult {
@@ -69,6 +83,7 @@ struct DiminishFrameResult {
 
 class DiminishPipeline {
  public:
+  ~DiminishPipeline();
   // Needs the current GL context of the calling thread (the renderer draws in it). `model` must
   // outlive the pipeline. `camera` is the live camera (with its distortion) and must be valid.
   DiminishPipeline(const TexturedModel& model, const CameraIntrinsics& camera, const DiminishOptions& options,
@@ -97,13 +112,22 @@ class DiminishPipeline {
   const cv::Mat& undistorted() const { return live_bgr_; }  // the last live frame, undistorted
   const cv::Mat& mask() const { return compositor_.mask(); }
   const IbrFrame& ibr() const { return ibr_; }
-  const std::vector<ColourRatio>& colourRatios() const { return photometric_.ratios(); }
+  // Waits for the photometric worker first.
+  const std::vector<ColourRatio>& colourRatios() {
+    finishPhotometric();
+    return photometric_.ratios();
+  }
   IbrRenderer& renderer() { return renderer_; }
   const Relocalizer& relocalizer() const { return relocalizer_; }
 
  private:
   bool trackFrom(const IbrFrame& reference, TrackingResult& result);
   void renderAt(const WorldToCamera& pose);
+  // The photometric worker: start() hands it this frame's images, finish() waits for it and
+  // gives the renderer the new ratios. Never both threads on the same buffers.
+  void startPhotometric();
+  void finishPhotometric();
+  void photometricLoop();
 
   const TexturedModel& model_;
   DiminishOptions options_;
@@ -123,6 +147,17 @@ class DiminishPipeline {
   IbrFrame ibr_;
   cv::Mat previous_exclude_;  // the ROI mask at the pose the IBR was drawn at
   cv::Mat undistorted_, live_bgr_, live_grey_;
+  cv::Mat track_colour_, track_depth_, track_exclude_;  // the IBR and ROI mask at the tracking scale
+  CameraIntrinsics track_view_;
+
+  // The photometric worker's inputs (copies: the loop goes on with its own buffers).
+  cv::Mat photo_live_, photo_ibr_, photo_depth_, photo_mask_;
+  WorldToCamera photo_pose_;
+  std::thread photo_thread_;
+  std::mutex photo_mutex_;
+  std::condition_variable photo_wake_, photo_done_;
+  double photo_update_ms_ = 0;
+  bool photo_pending_ = false, photo_busy_ = false, photo_quit_ = false, photo_ratios_new_ = false;
   int stale_run_ = 0, fresh_run_ = 0;
   bool enabled_ = true;
 };

@@ -173,7 +173,8 @@ void runBench(const Options& o) {
 
   std::printf("## diminish bench run\n\nGPU: %s | %s. ViSP cube frames %d..79 (real, upscaled), played ping-pong at %.0f fps into a\n"
               "freshest-frame slot, %d frames per row; model: %zu keyframes, %zu vertices. Latency = frame arrival to output\n"
-              "ready, ms as median / p99. Stage split: the loop runs on one thread, llvmpipe and OpenCV each use both cores.\n",
+              "ready, ms as median / p99. Stage split: one loop thread (llvmpipe and OpenCV use both cores within a stage); the\n"
+              "colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted and tracked.\n",
               info.gl_renderer.c_str(), info.gl_version.c_str(), o.capture_end, o.fps, o.frames, captured.keyframes.size(),
               captured.vertices.size());
   std::printf("\n| size | run | latency | throughput fps | dropped | diminished | lost |\n|---|---|---|---|---|---|---|\n");
@@ -228,7 +229,10 @@ void runBench(const Options& o) {
     std::printf("\n");
   };
   row("Tracking by synthesis (incl. relocalization)", "45.7", [](const DiminishStageTimes& t) { return t.tracking + t.relocalization; });
-  row("Color ratio estimation", "2.3", [](const DiminishStageTimes& t) { return t.photometric; });
+  row("Color ratio estimation (on the frame path: hand-over to the worker)", "2.3",
+      [](const DiminishStageTimes& t) { return t.photometric; });
+  row("Color ratio estimation (worker, off the frame path)", "-",
+      [](const DiminishStageTimes& t) { return t.photometric_background; });
   row("IBR and synthesis (render + read-back, mask, composite)", "22.2",
       [](const DiminishStageTimes& t) { return t.render + t.mask + t.composite; });
   row("Data manipulation (undistort, conversions)", "16.5", [](const DiminishStageTimes& t) { return t.undistort; });

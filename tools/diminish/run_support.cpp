@@ -47,6 +47,8 @@ DiminishOptions diminishOptionsFrom(const Settings& settings) {
   o.photometric.patch = c.patch_px;
   o.photometric.smoothing = c.ratio_smoothing;
   o.blur_radius = c.blur_radius_px;
+  o.tracking_downscale = c.tracking_downscale;
+  o.background_photometric = c.background_photometric;
   o.stale_fraction = c.stale_fraction;
   o.stale_frames = c.stale_frames;
   return o;
