@@ -289,6 +289,8 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> int& { return s.diminish.tracking_downscale; }),
       flagOption("diminish.background_photometric", "Estimate the colour ratios of a frame on a worker thread while the next is tracked",
                 [](Settings& s) -> bool& { return s.diminish.background_photometric; }),
+      intChoiceOption("diminish.render_downscale", "The IBR image is drawn at the view size divided by this and scaled back up (2: a quarter of the fragment work, a softer fill; 0: 2 from 640 pixels across, else 1)", {0, 1, 2},
+                [](Settings& s) -> int& { return s.diminish.render_downscale; }),
       realOption("diminish.stale_fraction", "Stale model: fraction of the textured pixels around the ROI whose local correlation with the model is lost (below 0.5) that says the model no longer matches", 0, 1,
                 [](Settings& s) -> double& { return s.diminish.stale_fraction; }),
       intOption("diminish.stale_frames", "Stale model: frames in a row before the model is declared stale (or trusted again)", 1, 1000,

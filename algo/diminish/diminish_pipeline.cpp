@@ -78,6 +78,12 @@ DiminishPipeline::DiminishPipeline(const TexturedModel& model, const CameraIntri
   if (view_.width % f || view_.height % f)
     throw std::invalid_argument("diminish: the image size must be divisible by tracking_downscale");
   track_view_ = f == 1 ? view_ : view_.resized(view_.width / f, view_.height / f);
+  int r = options.render_downscale;
+  if (r == 0) r = view_.width >= DiminishOptions::kHalfRenderWidth && view_.width % 2 == 0 && view_.height % 2 == 0 ? 2 : 1;
+  if (r != 1 && r != 2) throw std::invalid_argument("diminish: render_downscale must be 0 (auto), 1 or 2");
+  options_.render_downscale = r;
+  if (view_.width % r || view_.height % r) throw std::invalid_argument("diminish: the image size must be divisible by render_downscale");
+  render_view_ = r == 1 ? view_ : view_.resized(view_.width / r, view_.height / r);
   if (options.background_photometric) photo_thread_ = std::thread([this] { photometricLoop(); });
 }
 
@@ -172,7 +178,17 @@ void DiminishPipeline::setEnabled(bool enabled) {
 
 void DiminishPipeline::renderAt(const WorldToCamera& pose) {
   finishPhotometric();  // the last frame's ratios are drawn with this one; ibr_ is ours again
-  renderer_.render(pose, view_, ibr_);
+  if (options_.render_downscale == 1) {
+    renderer_.render(pose, view_, ibr_);
+    return;
+  }
+  renderer_.render(pose, render_view_, ibr_small_);
+  const cv::Size size(view_.width, view_.height);
+  cv::resize(ibr_small_.colour, ibr_.colour, size, 0, 0, cv::INTER_LINEAR);
+  cv::resize(ibr_small_.depth, ibr_.depth, size, 0, 0, cv::INTER_NEAREST);  // never a depth between two surfaces
+  ibr_.frame = ibr_small_.frame;
+  ibr_.pose = ibr_small_.pose;
+  ibr_.intrinsics = view_;
 }
 
 bool DiminishPipeline::trackFrom(const IbrFrame& reference, TrackingResult& result) {

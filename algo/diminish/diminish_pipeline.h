@@ -50,6 +50,11 @@ struct DiminishOptions {
   // below that: on the 384-pixel cube, half size lost 2 dB inside the ROI).
   int tracking_downscale = 0;
   static constexpr int kMinTrackingWidth = 320;
+  // The IBR image is drawn at the view size divided by this (1 or 2) and scaled back up: a quarter
+  // of llvmpipe's fragment work at 2, for a softer fill inside the ROI (docs/diminish.md; the
+  // paper read back quarter-size images). 0: 2 from kHalfRenderWidth pixels across, else 1.
+  int render_downscale = 0;
+  static constexpr int kHalfRenderWidth = 640;
   // The colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted
   // and tracked (they are drawn from frame t+1 on either way); off: in line, after the composite.
   bool background_photometric = true;
@@ -148,7 +153,8 @@ class DiminishPipeline {
   cv::Mat previous_exclude_;  // the ROI mask at the pose the IBR was drawn at
   cv::Mat undistorted_, live_bgr_, live_grey_;
   cv::Mat track_colour_, track_depth_, track_exclude_;  // the IBR and ROI mask at the tracking scale
-  CameraIntrinsics track_view_;
+  CameraIntrinsics track_view_, render_view_;
+  IbrFrame ibr_small_;  // render_downscale > 1: what the renderer drew
 
   // The photometric worker's inputs (copies: the loop goes on with its own buffers).
   cv::Mat photo_live_, photo_ibr_, photo_depth_, photo_mask_;
