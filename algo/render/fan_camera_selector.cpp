@@ -245,11 +245,12 @@ void FanCameraSelector::select(const WorldToCamera& current, const CameraIntrins
   const int extra = std::min(k + 1, kCacheSize);  // one more than k: the next best, to prefetch
   int64_t weighed = 0, bounded = 0;
 
-  // One fan's search state: the best cameras found so far (all, and resident only).
+  // One fan's search state: the best cameras found so far (all, and resident only). Each keeps
+  // one more than k: the relative weighting measures the chosen ones against the best left out.
   struct Search {
     TopK any, resident;
     float threshold = 0;  // what a camera must beat to enter either list
-    Search(int any_size, int k_value) : any(any_size), resident(k_value) {}
+    Search(int any_size, int k_value) : any(any_size), resident(k_value + 1) {}
   };
   const auto weigh = [&](Search& s, int f, const Eigen::Vector3f& dir_cur, float len_cur, int slot_index) {
     if (seen_[slot_index] == search_) return;
@@ -319,11 +320,12 @@ void FanCameraSelector::select(const WorldToCamera& current, const CameraIntrins
   const auto write = [&](const Search& s, int f) {
     const TopK& chosen = usable ? s.resident : s.any;
     const int count = std::min(chosen.count, k);
-    float sum = 0;
-    for (int j = 0; j < count; ++j) sum += chosen.weight[j];
+    const float excluded = chosen.count > k ? chosen.weight[k] : 0.0f;  // the best camera left out
+    float blend[kMaxBlendCameras];
+    fanBlendWeights(chosen.weight, count, excluded, params, blend);
     for (int j = 0; j < k; ++j) {
       out.camera[static_cast<size_t>(f) * k + j] = j < count ? chosen.index[j] : -1;
-      out.weight[static_cast<size_t>(f) * k + j] = j < count ? chosen.weight[j] / sum : 0.0f;
+      out.weight[static_cast<size_t>(f) * k + j] = j < count ? blend[j] : 0.0f;
     }
   };
   const auto note_wanted = [&](const Search& s) {
@@ -363,7 +365,9 @@ void FanCameraSelector::select(const WorldToCamera& current, const CameraIntrins
       const float nearest = nearest_camera_[f];
       const float drift = params.gamma * (params.alpha * angle + params.beta * moved / nearest +
                                           (params.alpha + params.beta * (len_cur + moved) / nearest) * turned);
-      const float kth = s.any.count >= k ? s.any.weight[k - 1] : 0.0f;
+      // (The relative weighting also needs the best camera left out, the (k+1)-th, to be exact.)
+      const int proven = params.weighting == Weighting::Relative ? k + 1 : k;
+      const float kth = s.any.count >= proven ? s.any.weight[proven - 1] : 0.0f;
       const float shortfall = cache_complete_[f] ? -1.0f : cache_floor_[f] + drift - kth;
       // A fan with none of its listed cameras resident searches the whole tree for resident ones.
       if (shortfall > 0 || (usable && s.resident.count == 0)) overdue_.emplace_back(shortfall, f);

@@ -1,6 +1,6 @@
 // Per triangle fan, the top-k keyframe cameras by the blending weight of equations (1)-(4) at the
-// fan's shared vertex, renormalised: the k x N lookup table the renderer uploads each frame
-// (section 3.4). A camera that does not see the vertex (behind it, outside its image, or occluded
+// fan's shared vertex, with their blending weights (renormalised, or relative to the best camera
+// left out: fanBlendWeights): the k x N lookup table the renderer uploads each frame (section 3.4). A camera that does not see the vertex (behind it, outside its image, or occluded
 // when the visibility test has told us so) gets weight zero there and the others renormalise.
 //
 // With many keyframes the exhaustive search (N x M weights) is too slow. Two things make it cheap
@@ -47,7 +47,7 @@ struct FanCameraTable {
   int k = 0;
   int fans = 0;
   std::vector<int32_t> camera;  // keyframe index, -1 = empty slot
-  std::vector<float> weight;    // renormalised: a fan's entries sum to 1 (all 0 when it has none)
+  std::vector<float> weight;    // blending weights: a fan's entries sum to 1 (all 0 when it has none)
 
   void reset(int fan_count, int k_value);
   int32_t cameraAt(int fan, int j) const { return camera[static_cast<size_t>(fan) * k + j]; }

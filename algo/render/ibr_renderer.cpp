@@ -103,6 +103,17 @@ struct IbrRenderer::Impl {
   gl::VertexArray triangle_vao, fan_vao, empty_vao;
   GLsizei triangle_vertices = 0, fan_vertices = 0;
 
+  // The single pass draws the triangles in groups by how many distinct cameras their three fans
+  // have (0..3k), each group with the shader built for exactly that many: a shader for the most
+  // a triangle can have samples that many for every triangle (its fixed loop unrolls, masked),
+  // which cost about 1.7x. Per frame: the counts, the triangles' vertices grouped in an index
+  // buffer, each group's first vertex and size.
+  std::vector<std::array<int32_t, 3>> triangle_fans;  // the fans (= vertices) of each triangle's corners
+  gl::Buffer group_indices;
+  std::vector<uint32_t> group_index_data;
+  std::vector<uint8_t> triangle_group;
+  std::array<int, 3 * kMaxBlendCameras + 2> group_start{}, group_size{};
+
   // Tables.
   gl::Texture lut, cameras, ratios;
   int lut_rows = 0;
@@ -320,6 +331,11 @@ void IbrRenderer::setModel(const TexturedModel& model, std::shared_ptr<KeyframeI
     }
   m.triangle_vertices = static_cast<GLsizei>(tri.size());
   m.fan_vertices = static_cast<GLsizei>(fan.size());
+  m.triangle_fans.clear();
+  for (const Triangle& t : model.triangles)
+    m.triangle_fans.push_back({static_cast<int32_t>(t[0]), static_cast<int32_t>(t[1]), static_cast<int32_t>(t[2])});
+  m.group_index_data.assign(tri.size(), 0);
+  m.triangle_group.assign(model.triangles.size(), 0);
 
   m.triangle_vao = gl::newVertexArray();
   m.triangle_vbo = gl::newBuffer();
@@ -334,6 +350,9 @@ void IbrRenderer::setModel(const TexturedModel& model, std::shared_ptr<KeyframeI
   glVertexAttribIPointer(2, 3, GL_INT, sizeof(TriangleVertex), reinterpret_cast<void*>(offsetof(TriangleVertex, fans)));
   glEnableVertexAttribArray(3);
   glVertexAttribPointer(3, 3, GL_FLOAT, GL_FALSE, sizeof(TriangleVertex), reinterpret_cast<void*>(offsetof(TriangleVertex, bary)));
+  m.group_indices = gl::newBuffer();
+  glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, m.group_indices.get());  // part of the triangle VAO's state
+  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(tri.size() * sizeof(uint32_t)), nullptr, GL_DYNAMIC_DRAW);
 
   m.fan_vao = gl::newVertexArray();
   m.fan_vbo = gl::newBuffer();
@@ -706,6 +725,40 @@ void readBack(IbrRenderer::Impl& m, bool pbo, const WorldToCamera& pose, const C
   gl::check("reading back the IBR image through PBOs");
 }
 
+// Counts each triangle's distinct cameras the way the single-pass vertex shader merges them (the
+// three fans' entries in order, distinct by layer, at most `most_distinct`), and uploads the
+// triangles' vertex indices grouped by that count (a counting sort).
+void groupTrianglesByCameraCount(IbrRenderer::Impl& m, int k, int most_distinct) {
+  m.group_size.fill(0);
+  const size_t triangles = m.triangle_fans.size();
+  for (size_t t = 0; t < triangles; ++t) {
+    float layers[3 * kMaxBlendCameras];
+    int count = 0;
+    for (int32_t fan : m.triangle_fans[t])
+      for (int j = 0; j < k; ++j) {
+        const float layer = m.lut_data[2 * (static_cast<size_t>(fan) * k + j)];
+        if (layer < 0 || count == most_distinct || std::find(layers, layers + count, layer) != layers + count) continue;
+        layers[count++] = layer;
+      }
+    m.triangle_group[t] = static_cast<uint8_t>(count);
+    ++m.group_size[count];
+  }
+  int start = 0;
+  for (int count = 0; count <= most_distinct; ++count) {
+    m.group_start[count] = start;
+    start += m.group_size[count];
+  }
+  std::array<int, 3 * kMaxBlendCameras + 2> next = m.group_start;
+  for (size_t t = 0; t < triangles; ++t) {
+    const size_t slot = static_cast<size_t>(next[m.triangle_group[t]]++) * 3;
+    for (uint32_t c = 0; c < 3; ++c) m.group_index_data[slot + c] = static_cast<uint32_t>(3 * t + c);
+  }
+  glBindVertexArray(m.triangle_vao.get());  // the index buffer is this VAO's
+  glBufferSubData(GL_ELEMENT_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(m.group_index_data.size() * sizeof(uint32_t)),
+                  m.group_index_data.data());
+  glBindVertexArray(0);
+}
+
 }  // namespace
 
 void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view, IbrFrame& out) {
@@ -744,6 +797,9 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
   glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
   glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, ibr_shaders::kLutWidth, rows, GL_RG, GL_FLOAT, m.lut_data.data());
   glBindTexture(GL_TEXTURE_2D, 0);
+  const bool fans = s.blend == BlendMode::Fans;
+  const int most_distinct = ibr_shaders::singlePassDistinct(s.k, caps_.max_varying_vectors);
+  if (!fans) groupTrianglesByCameraCount(m, s.k, most_distinct);
   if (s.finish_stages) glFinish();
   stats_.lut_ms = msSince(t);
 
@@ -754,19 +810,19 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
   const auto [near, far] = depthRange(pose, m.sphere_centre, m.sphere_radius, 0);
   const Mat4 clip = clipMatrix(q, near, far);
   const Eigen::Vector4f z_row = zRow(pose);
-  const bool fans = s.blend == BlendMode::Fans;
   const bool direct = !fans && m.factor == 1;
   depthPrePass(m, clip, z_row, fans);
   beginColourPass(m, fans, direct);
-  auto& program = m.program({fans ? Kind::Fans : Kind::SinglePass, s.k, s.visibility, !m.float_depth, false, direct,
-                             ibr_shaders::singlePassDistinct(s.k, caps_.max_varying_vectors)});
-  glUseProgram(program.program.get());
-  glUniformMatrix4fv(program.loc("u_view_clip"), 1, GL_FALSE, clip.data());
-  if (!fans) glUniform4f(program.loc("u_view_z"), z_row[0], z_row[1], z_row[2], z_row[3]);
-  if (s.visibility) {
-    glUniform1f(program.loc("u_depth_scale"), m.depth_scale);
-    glUniform1f(program.loc("u_visibility_tolerance"), s.visibility_tolerance);
-  }
+  const auto use_program = [&](Kind kind, int distinct) {
+    auto& program = m.program({kind, s.k, s.visibility, !m.float_depth, false, direct, distinct});
+    glUseProgram(program.program.get());
+    glUniformMatrix4fv(program.loc("u_view_clip"), 1, GL_FALSE, clip.data());
+    if (kind == Kind::SinglePass) glUniform4f(program.loc("u_view_z"), z_row[0], z_row[1], z_row[2], z_row[3]);
+    if (s.visibility) {
+      glUniform1f(program.loc("u_depth_scale"), m.depth_scale);
+      glUniform1f(program.loc("u_visibility_tolerance"), s.visibility_tolerance);
+    }
+  };
   const std::pair<GLenum, GLuint> textures[] = {{GL_TEXTURE_2D, m.lut.get()},
                                                 {GL_TEXTURE_2D, m.cameras.get()},
                                                 {GL_TEXTURE_2D, m.ratios.get()},
@@ -777,13 +833,24 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
     glBindTexture(textures[unit].first, textures[unit].second);
   }
   if (fans) {
+    use_program(Kind::Fans, 0);
     glEnable(GL_BLEND);
     glBlendFunc(GL_ONE, GL_ONE);
     glBindVertexArray(m.fan_vao.get());
     glDrawArrays(GL_TRIANGLES, 0, m.fan_vertices);
   } else {
+    // One draw per group of triangles with the same number of distinct cameras (see Impl).
+    // Every count's shader is built on first use of the single pass (35-50 ms each on llvmpipe),
+    // so that a count seen for the first time later does not stall that frame.
+    for (int count = 0; count <= most_distinct; ++count)
+      m.program({Kind::SinglePass, s.k, s.visibility, !m.float_depth, false, direct, count});
     glBindVertexArray(m.triangle_vao.get());
-    glDrawArrays(GL_TRIANGLES, 0, m.triangle_vertices);
+    for (int count = 0; count <= most_distinct; ++count) {
+      if (m.group_size[count] == 0) continue;
+      use_program(Kind::SinglePass, count);
+      glDrawElements(GL_TRIANGLES, 3 * m.group_size[count], GL_UNSIGNED_INT,
+                     reinterpret_cast<const void*>(static_cast<uintptr_t>(m.group_start[count]) * 3 * sizeof(uint32_t)));
+    }
   }
   glBindVertexArray(0);
   glDisable(GL_BLEND);

@@ -183,10 +183,13 @@ layout(location = 2) in ivec3 a_fans;  // the fans of the triangle's three corne
 layout(location = 3) in vec3 a_bary;   // this corner's one-hot barycentric coordinate
 uniform vec4 u_view_z;                 // world -> camera z
 // The distinct cameras of the triangle's three fans (they share most): each is sampled once per
-// fragment. Per camera: its projection, and (flat) its weight in fans 0, 1, 2 and its layer.
+// fragment. U is how many this draw's triangles have (the renderer draws the triangles in
+// groups by that count), so every slot holds a camera and the fragment shader needs no count.
+// Per camera: its projection, and (flat) its weight in fans 0, 1, 2 and its layer.
+#if U > 0
 out vec3 v_projected[U];
 flat out vec4 v_camera[U];
-flat out int v_count;  // how many of them there are (a loop bound: llvmpipe skips no masked code)
+#endif
 out vec3 v_bary;
 out vec3 v_ratio;
 out float v_depth;
@@ -194,6 +197,7 @@ void main() {
   vec4 X = vec4(a_position, 1.0);
   gl_Position = u_view_clip * X;
   v_depth = dot(u_view_z, X);
+#if U > 0
   int layers[U];
   vec3 weights[U];
   for (int u = 0; u < U; ++u) {
@@ -209,7 +213,7 @@ void main() {
       int slot = -1;
       for (int u = 0; u < U; ++u)
         if (u < count && layers[u] == layer) slot = u;
-      if (slot < 0 && count < U) {  // (when U < 3K, cameras past U are left out)
+      if (slot < 0 && count < U) {  // (on drivers with few varyings, cameras past U are left out)
         slot = count;
         layers[count] = layer;
         ++count;
@@ -221,7 +225,7 @@ void main() {
     v_camera[u] = vec4(weights[u], float(layers[u]));
     v_projected[u] = layers[u] >= 0 ? projectInto(layers[u], X) : vec3(0.0);
   }
-  v_count = count;
+#endif
   v_bary = a_bary;
   v_ratio = colourRatio(a_vertex);
 }
@@ -294,17 +298,20 @@ void main() {
       s += kDepthCodec;
       s += kFinalOutputs;
       s += R"(
+#if U > 0
 in vec3 v_projected[U];
 flat in vec4 v_camera[U];
-flat in int v_count;
+#endif
 in vec3 v_bary;
 in vec3 v_ratio;
 in float v_depth;
 void main() {
-  // Each camera once; each fan renormalises over its cameras that see this point.
+#if U > 0
+  // Each camera once; each fan renormalises over its cameras that see this point. The loop has
+  // a constant bound: it unrolls, and nothing is indexed at run time.
   vec3 fan0 = vec3(0.0), fan1 = vec3(0.0), fan2 = vec3(0.0);
   vec3 weight_sums = vec3(0.0);
-  for (int u = 0; u < v_count; ++u) {
+  for (int u = 0; u < U; ++u) {
     vec4 camera = v_camera[u];
     vec3 rgb;
     if (sampleCamera(v_projected[u], camera.w, rgb)) {
@@ -321,6 +328,9 @@ void main() {
   if (weight_sums.z > 0.0) { total += v_bary.z * fan2 / weight_sums.z; fan_weight_sum += v_bary.z; }
   bool covered = fan_weight_sum > 0.0;
   writeFinal(covered ? total / fan_weight_sum * v_ratio : vec3(0.0), covered, v_depth);
+#else
+  writeFinal(vec3(0.0), false, v_depth);  // no camera: depth only
+#endif
 }
 )";
       break;

@@ -19,11 +19,12 @@ struct Variant {
   bool packed_depth = false;   // depth targets are RGBA8 holding float bits (no float targets)
   bool resolve_depth = false;  // the resolve pass also writes the reduced-size depth
   bool direct = false;         // single pass / flat: write the final B G R A colour (no resolve)
-  int distinct = 9;            // single pass: most distinct cameras a triangle's three fans sample
+  int distinct = 9;            // single pass: the distinct cameras of each triangle this draw holds (0..3k)
 };
 
-// The single pass's `distinct` for k cameras per fan when the driver offers `max_varying_vectors`:
-// 3k when it fits (every triangle exact), else 6 (ES 3.0's minimum of 15 vectors).
+// The most distinct cameras a single-pass triangle samples, for k cameras per fan when the driver
+// offers `max_varying_vectors`: 3k when it fits (every triangle exact), else 6 (ES 3.0's minimum
+// of 15 vectors).
 int singlePassDistinct(int k, int max_varying_vectors);
 
 std::string vertexSource(const Variant& variant);

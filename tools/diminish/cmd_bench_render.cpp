@@ -13,6 +13,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "diminish/commands.h"
+#include "diminish/run_support.h"
 #include "gpu/gpu_context.h"
 #include "render/ibr_renderer.h"
 #include "render/synthetic_model.h"
@@ -20,26 +21,6 @@
 namespace diminish::tool {
 
 namespace {
-
-RenderSettings renderSettingsFrom(const RenderConfig& c) {
-  RenderSettings s;
-  s.k = c.k;
-  s.weights.alpha = static_cast<float>(c.alpha);
-  s.weights.beta = static_cast<float>(c.beta);
-  s.weights.gamma = static_cast<float>(c.gamma);
-  s.weights.v_min = static_cast<float>(c.v_min);
-  s.blend = c.blend == "fans" ? BlendMode::Fans : BlendMode::SinglePass;
-  s.visibility = c.visibility;
-  s.visibility_tolerance = static_cast<float>(c.visibility_tolerance);
-  s.visibility_downscale = c.visibility_downscale;
-  s.texture_budget_bytes = static_cast<size_t>(c.texture_budget_mib) << 20;
-  s.texture_downscale = c.texture_downscale;
-  s.nearest_texels = c.texture_filter == "nearest";
-  s.max_uploads_per_frame = c.max_uploads_per_frame;
-  s.readback_downscale = c.readback_downscale;
-  s.readback_pbo = c.readback_pbo;
-  return s;
-}
 
 struct Percentiles {
   double median = 0, p99 = 0;
@@ -207,7 +188,7 @@ void qualityTable(IbrRenderer& renderer, const RenderSettings& base) {
   std::vector<cv::Mat> truth;
   for (const WorldToCamera& pose : held_out) truth.push_back(synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour, pose, view));
   std::printf("\n### Quality on held-out views (synthetic height field, M = 60, 320x240, 8 views)\n\n");
-  std::printf("| k | blend | visibility | textures | PSNR dB (covered) | coverage |\n|---|---|---|---|---|---|\n");
+  std::printf("| k | blend | weights | visibility | textures | PSNR dB (covered) | coverage |\n|---|---|---|---|---|---|---|\n");
   const auto row = [&](RenderSettings s, std::string textures) {
     double sse = 0, count = 0, covered = 0, truth_pixels = 0;
     for (size_t v = 0; v < held_out.size(); ++v) {
@@ -228,8 +209,8 @@ void qualityTable(IbrRenderer& renderer, const RenderSettings& base) {
       truth_pixels += cv::countNonZero(has_truth);
     }
     const double psnr = 10 * std::log10(255.0 * 255.0 / std::max(1e-12, sse / std::max(1.0, count)));
-    std::printf("| %d | %s | %s | %s | %.2f | %.3f |\n", s.k, blendModeName(s.blend).c_str(), s.visibility ? "on" : "off", textures.c_str(), psnr,
-                covered / std::max(1.0, truth_pixels));
+    std::printf("| %d | %s | %s | %s | %s | %.2f | %.3f |\n", s.k, blendModeName(s.blend).c_str(), weightingName(s.weights.weighting).c_str(),
+                s.visibility ? "on" : "off", textures.c_str(), psnr, covered / std::max(1.0, truth_pixels));
   };
   for (int k = 1; k <= 3; ++k)
     for (BlendMode mode : {BlendMode::Fans, BlendMode::SinglePass})
@@ -239,6 +220,12 @@ void qualityTable(IbrRenderer& renderer, const RenderSettings& base) {
         s.texture_downscale = 1;
         row(s, "full");
       }
+  for (int k = 2; k <= 3; ++k) {  // the other weighting (k = 1 has one camera: no difference)
+    RenderSettings s = base;
+    s.k = k;
+    s.weights.weighting = base.weights.weighting == Weighting::Paper ? Weighting::Relative : Weighting::Paper;
+    row(s, "full");
+  }
   for (int downscale : {2, 4}) {
     RenderSettings s = base;
     s.texture_downscale = downscale;
@@ -256,34 +243,38 @@ void ghostingTable(IbrRenderer& renderer, const RenderSettings& base) {
   renderer.setModel(scene.model);
   const CameraIntrinsics view = scene.model.keyframes[0].intrinsics;
   std::printf("\n### Ghosting (synthetic occluder scene: 3 keyframes, 5 views near the zenith)\n\n");
-  std::printf("| k | visibility | PSNR dB (covered) | coverage |\n|---|---|---|---|\n");
-  for (int k = 1; k <= 3; ++k)
-    for (bool visibility : {false, true}) {
-      double sse = 0, count = 0, covered = 0, truth_pixels = 0;
-      for (int v = 0; v < 5; ++v) {
-        const WorldToCamera pose = synthetic::lookAt({0.15 * (v - 2), 0.1 * (v % 2), 2.6}, {0, 0, 0});
-        const cv::Mat truth = synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour, pose, view);
-        RenderSettings s = base;
-        s.k = k, s.visibility = visibility;
-        const RenderedView r = renderModelAtPose(renderer, pose, view, s);
-        cv::Mat grey;
-        cv::cvtColor(truth, grey, cv::COLOR_BGR2GRAY);
-        const cv::Mat has_truth = grey > 0;
-        const cv::Mat both = r.coverage & has_truth;
-        cv::Mat diff;
-        cv::absdiff(r.colour, truth, diff);
-        diff.convertTo(diff, CV_64F);
-        diff = diff.mul(diff);
-        diff.setTo(0, ~both);
-        const cv::Scalar sum = cv::sum(diff);
-        sse += sum[0] + sum[1] + sum[2];
-        count += 3.0 * cv::countNonZero(both);
-        covered += cv::countNonZero(both);
-        truth_pixels += cv::countNonZero(has_truth);
+  std::printf("| k | weights | visibility | PSNR dB (covered) | coverage |\n|---|---|---|---|---|\n");
+  const Weighting other = base.weights.weighting == Weighting::Paper ? Weighting::Relative : Weighting::Paper;
+  for (Weighting weighting : {base.weights.weighting, other}) {
+    for (int k = weighting == other ? 2 : 1; k <= 3; ++k) {
+      for (bool visibility : {false, true}) {
+        double sse = 0, count = 0, covered = 0, truth_pixels = 0;
+        for (int v = 0; v < 5; ++v) {
+          const WorldToCamera pose = synthetic::lookAt({0.15 * (v - 2), 0.1 * (v % 2), 2.6}, {0, 0, 0});
+          const cv::Mat truth = synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour, pose, view);
+          RenderSettings s = base;
+          s.k = k, s.visibility = visibility, s.weights.weighting = weighting;
+          const RenderedView r = renderModelAtPose(renderer, pose, view, s);
+          cv::Mat grey;
+          cv::cvtColor(truth, grey, cv::COLOR_BGR2GRAY);
+          const cv::Mat has_truth = grey > 0;
+          const cv::Mat both = r.coverage & has_truth;
+          cv::Mat diff;
+          cv::absdiff(r.colour, truth, diff);
+          diff.convertTo(diff, CV_64F);
+          diff = diff.mul(diff);
+          diff.setTo(0, ~both);
+          const cv::Scalar sum = cv::sum(diff);
+          sse += sum[0] + sum[1] + sum[2];
+          count += 3.0 * cv::countNonZero(both);
+          covered += cv::countNonZero(both);
+          truth_pixels += cv::countNonZero(has_truth);
+        }
+        std::printf("| %d | %s | %s | %.2f | %.3f |\n", k, weightingName(weighting).c_str(), visibility ? "on" : "off",
+                    10 * std::log10(255.0 * 255.0 / std::max(1e-12, sse / std::max(1.0, count))), covered / std::max(1.0, truth_pixels));
       }
-      std::printf("| %d | %s | %.2f | %.3f |\n", k, visibility ? "on" : "off",
-                  10 * std::log10(255.0 * 255.0 / std::max(1e-12, sse / std::max(1.0, count))), covered / std::max(1.0, truth_pixels));
     }
+  }
 }
 
 void runBench(const Options& options) {
@@ -298,9 +289,10 @@ void runBench(const Options& options) {
   const RenderSettings base = renderSettingsFrom(settings().render);
   std::printf("## diminish bench render\n\nGPU: %s | %s (EGL %s, %s)\n", info.gl_renderer.c_str(), info.gl_version.c_str(),
               std::string(hal::gpuPlatformName(info.platform)).c_str(), info.device.c_str());
-  std::printf("Settings: k = %d, blend %s, visibility %s, depth pre-pass, texture budget %zu MiB; %d frames per row along a slow\n"
-              "sweep; stage times in ms as median / p99, after glFinish; ratio = draw + read-back over the flat floor's.\n",
-              base.k, blendModeName(base.blend).c_str(), base.visibility ? "on" : "off", base.texture_budget_bytes >> 20, options.frames);
+  std::printf("Settings: k = %d, blend %s, %s weights, visibility %s, depth pre-pass, texture budget %zu MiB; %d frames per row\n"
+              "along a slow sweep; stage times in ms as median / p99, after glFinish; ratio = draw + read-back over the flat floor's.\n",
+              base.k, blendModeName(base.blend).c_str(), weightingName(base.weights.weighting).c_str(), base.visibility ? "on" : "off",
+              base.texture_budget_bytes >> 20, options.frames);
 
   IbrRenderer renderer;
   std::printf("\n### Stages (k = %d, %s, %d fans)\n\n", base.k, blendModeName(base.blend).c_str(), options.grid * options.grid);

@@ -20,6 +20,7 @@ RenderSettings renderSettingsFrom(const RenderConfig& c) {
   s.weights.beta = static_cast<float>(c.beta);
   s.weights.gamma = static_cast<float>(c.gamma);
   s.weights.v_min = static_cast<float>(c.v_min);
+  s.weights.weighting = c.weighting == "paper" ? Weighting::Paper : Weighting::Relative;
   s.blend = c.blend == "fans" ? BlendMode::Fans : BlendMode::SinglePass;
   s.visibility = c.visibility;
   s.visibility_tolerance = static_cast<float>(c.visibility_tolerance);

@@ -128,12 +128,33 @@ std::vector<FanChoice> choose(const TexturedModel& model, const WorldToCamera& c
       if (w > 0) scored.emplace_back(w, static_cast<int>(i));
     }
     std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    // Relative weights: how far each camera falls short of one at the current camera's place
+    // (floored: 1e-4 counts as the same place), measured against the best camera left out.
+    const double best_possible = (params.alpha + params.beta) * params.gamma;
+    const auto shortfall = [&](double w) { return std::max(1e-4, 1.0 - w / best_possible); };
+    const bool has_excluded = static_cast<int>(scored.size()) > params.k;
+    const double excluded_shortfall = has_excluded ? shortfall(scored[params.k].first) : 0.0;
     if (static_cast<int>(scored.size()) > params.k) scored.resize(params.k);
-    double sum = 0;
-    for (const auto& s : scored) sum += s.first;
+    std::vector<double> blend;
     for (const auto& s : scored) {
-      fans[v].cameras.push_back(s.second);
-      fans[v].weights.push_back(s.first / sum);
+      if (!params.relative_weights || best_possible <= 0) {
+        blend.push_back(s.first);
+        continue;
+      }
+      const double pi = shortfall(s.first);
+      blend.push_back(has_excluded ? std::max(0.0, 1.0 - pi / excluded_shortfall) / pi : 1.0 / pi);
+    }
+    double sum = 0;
+    for (double b : blend) sum += b;
+    if (sum <= 0) {  // every chosen camera ties with the one left out: the paper's weights
+      blend.clear();
+      for (const auto& s : scored) blend.push_back(s.first);
+      sum = 0;
+      for (double b : blend) sum += b;
+    }
+    for (size_t j = 0; j < scored.size(); ++j) {
+      fans[v].cameras.push_back(scored[j].second);
+      fans[v].weights.push_back(blend[j] / sum);
     }
   }
   return fans;

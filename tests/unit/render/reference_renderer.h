@@ -14,6 +14,9 @@ namespace diminish::reference {
 struct Params {
   int k = 3;
   double alpha = 1, beta = 1, gamma = 1, v_min = 0.1;
+  // Blending weights relative to the best camera left out (the renderer's default), else the
+  // paper's renormalised (4).
+  bool relative_weights = true;
   bool visibility = false;
   double visibility_tolerance = 0.02;
   int visibility_downscale = 4;
@@ -32,8 +35,8 @@ struct FanChoice {
 };
 
 // The section 3.4 selection, independently: equations (1)-(4) at each vertex, cameras that do not
-// see it (behind, outside the image, occluded when params.visibility) excluded, top k,
-// renormalised. Considers every camera.
+// see it (behind, outside the image, occluded when params.visibility) excluded, top k, blending
+// weights renormalised or relative (docs/rendering.md). Considers every camera.
 std::vector<FanChoice> chooseCameras(const TexturedModel& model, const WorldToCamera& current, const Params& params);
 
 // The IBR image at `pose` through `view` (pinhole): per pixel, the nearest triangle along the

@@ -87,6 +87,53 @@ TEST(BlendWeights, UseCameraCentresNotWorldToCameraTranslations) {
             blendWeight(p, WeightCamera::fromPose(far_pose), WeightCamera::fromPose(current), params));
 }
 
+TEST(BlendWeights, RelativeWeightsFavourTheCurrentPlaceShareTiesAndFadeAtTheCutOff) {
+  const BlendWeightParams params;  // alpha = beta = gamma = 1: a camera at the current place weighs 2
+  float out[3];
+  // Shortfalls 1e-4 (the floor: a camera at the current place), 0.02, 0.03; the best left out 0.05:
+  // (1 - 0.002) / 1e-4 = 9980, (1 - 0.4) / 0.02 = 30, (1 - 0.6) / 0.03 = 13.3.
+  const float ring[3] = {2.0f, 1.96f, 1.94f};
+  relativeBlendWeights(ring, 3, 1.9f, params, out);
+  EXPECT_NEAR(out[0], 9980.0f / (9980.0f + 30.0f + 40.0f / 3), 1e-5);
+  EXPECT_GT(out[0], 0.99f);
+  EXPECT_NEAR(out[1] / out[2], 30.0f / (40.0f / 3), 1e-3);
+  // The paper's weights for the same cameras are nearly flat.
+  BlendWeightParams paper = params;
+  paper.weighting = Weighting::Paper;
+  fanBlendWeights(ring, 3, 1.9f, paper, out);
+  EXPECT_NEAR(out[0], 2.0f / 5.9f, 1e-6);
+  // Equally good cameras share equally.
+  const float pair[2] = {1.96f, 1.96f};
+  relativeBlendWeights(pair, 2, 1.9f, params, out);
+  EXPECT_FLOAT_EQ(out[0], 0.5f);
+  EXPECT_FLOAT_EQ(out[1], 0.5f);
+  // A camera whose weight falls to the best one left out fades to zero (no jump when they swap).
+  const float fading[2] = {1.96f, 1.9001f};
+  relativeBlendWeights(fading, 2, 1.9f, params, out);
+  EXPECT_LT(out[1], 1e-3f);  // (1 - 0.04995 / 0.05) / 0.05 = 0.02 against 30
+  const float tied[2] = {1.96f, 1.9f};
+  relativeBlendWeights(tied, 2, 1.9f, params, out);
+  EXPECT_EQ(out[1], 0.0f);
+  EXPECT_FLOAT_EQ(out[0], 1.0f);
+  // No camera left out: 1 / shortfall, 50 : 33.3.
+  const float two[2] = {1.96f, 1.94f};
+  relativeBlendWeights(two, 2, 0.0f, params, out);
+  EXPECT_NEAR(out[0], 0.6f, 1e-4);
+  EXPECT_NEAR(out[1], 0.4f, 1e-4);
+  // Every chosen camera ties with the one left out: the paper's renormalised weights.
+  const float all_tied[2] = {1.9f, 1.9f};
+  relativeBlendWeights(all_tied, 2, 1.9f, params, out);
+  EXPECT_FLOAT_EQ(out[0], 0.5f);
+  // gamma scales every weight (4) and the best possible alike: it changes nothing.
+  BlendWeightParams scaled = params;
+  scaled.gamma = 3.0f;
+  const float ring3[3] = {6.0f, 5.88f, 5.82f};
+  float again[3];
+  relativeBlendWeights(ring, 3, 1.9f, params, out);
+  relativeBlendWeights(ring3, 3, 5.7f, scaled, again);
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(again[j], out[j], 1e-4);
+}
+
 TEST(FanCameraSelector, TopKRenormalisedAndBlindCamerasGetZero) {
   // One triangle on z = 0 near the origin, cameras above it.
   const std::vector<Eigen::Vector3f> vertices = {{-0.2f, -0.2f, 0}, {0.2f, -0.2f, 0}, {0, 0.25f, 0}};
@@ -104,20 +151,30 @@ TEST(FanCameraSelector, TopKRenormalisedAndBlindCamerasGetZero) {
   SelectionConfig config;
   config.k = 2;
   config.exhaustive = true;
-  selector.select(current, cameras[1].intrinsics, config, nullptr, table);
   const WeightCamera cur = WeightCamera::fromPose(current);
-  for (int f = 0; f < 3; ++f) {
-    std::vector<std::pair<float, int>> expected;
-    for (int i : {1, 2, 4})
-      expected.emplace_back(blendWeight(vertices[f], WeightCamera::fromPose(cameras[i].pose), cur, config.weights), i);
-    std::sort(expected.rbegin(), expected.rend());
-    const float sum = expected[0].first + expected[1].first;
-    for (int j = 0; j < 2; ++j) {
-      EXPECT_EQ(table.cameraAt(f, j), expected[j].second) << "fan " << f << " slot " << j;
-      EXPECT_NEAR(table.weightAt(f, j), expected[j].first / sum, 1e-5);
+  // The paper's weighting renormalises (4) over the chosen two; the relative one measures them
+  // against the best camera left out (the third of the three that see the fan).
+  for (Weighting weighting : {Weighting::Paper, Weighting::Relative}) {
+    config.weights.weighting = weighting;
+    selector.select(current, cameras[1].intrinsics, config, nullptr, table);
+    for (int f = 0; f < 3; ++f) {
+      SCOPED_TRACE(weightingName(weighting) + " weights, fan " + std::to_string(f));
+      std::vector<std::pair<float, int>> expected;
+      for (int i : {1, 2, 4})
+        expected.emplace_back(blendWeight(vertices[f], WeightCamera::fromPose(cameras[i].pose), cur, config.weights), i);
+      std::sort(expected.rbegin(), expected.rend());
+      const float top[2] = {expected[0].first, expected[1].first};
+      float blend[2];
+      relativeBlendWeights(top, 2, expected[2].first, config.weights, blend);
+      for (int j = 0; j < 2; ++j) {
+        EXPECT_EQ(table.cameraAt(f, j), expected[j].second) << "slot " << j;
+        const float want = weighting == Weighting::Paper ? top[j] / (top[0] + top[1]) : blend[j];
+        EXPECT_NEAR(table.weightAt(f, j), want, 1e-5) << "slot " << j;
+      }
+      EXPECT_NEAR(table.weightAt(f, 0) + table.weightAt(f, 1), 1.0f, 1e-6);
     }
-    EXPECT_NEAR(table.weightAt(f, 0) + table.weightAt(f, 1), 1.0f, 1e-6);
   }
+  config.weights.weighting = Weighting::Paper;
   // Cameras the selection may not use (not resident) drop out; the rest renormalise; they are
   // reported as wanted.
   std::vector<uint8_t> usable = {1, 0, 1, 1, 1};

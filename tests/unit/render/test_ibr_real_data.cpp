@@ -2,13 +2,16 @@
 // templeRing and dino (every view with index % 3 == 2 held out, the split of the offline builder's
 // test), each held-out view rendered at its ground-truth pose and scored against the photograph
 // over the object's pixels only (the black background would inflate PSNR), for k = 1, 2, 3 with
-// and without the visibility test. The table it prints is the one in docs/rendering.md.
+// and without the visibility test, with the relative blending weights (the default) and the
+// paper's. The table it prints is the one in docs/rendering.md.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -29,13 +32,24 @@ std::string sharedData(const std::string& relative) { return std::string(DIMINIS
 
 struct HeldOutView {
   PosedImage view;
-  int dataset_index = 0;  // position in the par file (templeRing: 31..46 is the upper ring)
+  int dataset_index = 0;  // position in the par file (templeRing: 31..46 is the gantry's other configuration)
   cv::Mat object;         // CV_8U 255 on the object (photograph brighter than the black background)
+};
+
+// A photograph taken with the gantry in its other configuration, and which way up it fits its
+// calibration: the view rendered from a model of the first configuration's training views,
+// scored against the photograph as it is and turned by 180 degrees.
+struct OrientationCheck {
+  std::string name;
+  int dataset_index = 0;
+  double as_is_db = 0, turned_db = 0;
+  bool turned() const { return turned_db > as_is_db; }
 };
 
 struct RealModel {
   std::vector<PosedImage> training;
   std::vector<HeldOutView> held_out;
+  std::vector<OrientationCheck> orientation;
   OfflineResult built;
   std::string why_not;  // empty when the model is usable
 };
@@ -49,45 +63,6 @@ cv::Mat objectMask(const cv::Mat& bgr) {
   cv::threshold(grey, mask, 40, 255, cv::THRESH_BINARY);
   cv::morphologyEx(mask, mask, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
   return mask;
-}
-
-// Views with a par-file index above `last_index` are left out altogether (the ring diagnostic).
-std::unique_ptr<RealModel> buildModel(const std::string& folder, size_t last_index) {
-  auto model = std::make_unique<RealModel>();
-  const auto dataset = hal::readMiddlebury(folder);
-  if (!dataset) {
-    model->why_not = "not in the shared data: " + folder;
-    return model;
-  }
-  for (size_t i = 0; i < dataset->views.size() && i <= last_index; ++i) {
-    PosedImage view;
-    view.image = cv::imread(dataset->views[i].image_path.string(), cv::IMREAD_COLOR);
-    view.intrinsics = *dataset->intrinsicsOf(i);
-    view.pose = *dataset->views[i].ground_truth;
-    view.name = dataset->views[i].name;
-    if (view.image.empty()) {
-      model->why_not = "cannot read " + dataset->views[i].image_path.string();
-      return model;
-    }
-    if (i % 3 == 2) {
-      HeldOutView held{std::move(view), int(i), {}};
-      held.object = objectMask(held.view.image);
-      model->held_out.push_back(std::move(held));
-    } else {
-      model->training.push_back(std::move(view));
-    }
-  }
-  model->built = buildFromPosedImages(model->training, CaptureOptions{});
-  model->why_not = model->built.message;
-  return model;
-}
-
-// Each model is built once per process (the build is most of the test's time).
-const RealModel& realModel(const std::string& name, size_t last_index = SIZE_MAX) {
-  static std::map<std::pair<std::string, size_t>, std::unique_ptr<RealModel>> models;
-  auto& slot = models[{name, last_index}];
-  if (!slot) slot = buildModel(sharedData(name), last_index);
-  return *slot;
 }
 
 struct ViewScore {
@@ -113,9 +88,90 @@ ViewScore score(const RenderedView& render, const cv::Mat& photo, const cv::Mat&
   return s;
 }
 
+// templeRing's views 32-47 were taken with the gantry in its other configuration: their cameras
+// are rolled half a turn against views 1-31 (the set's README: such images "may appear to be
+// upside-down", the calibration accounting for it). In the shared copy these photographs are
+// turned by 180 degrees against their own calibration, so they are checked here: a model of the
+// first configuration's training views is rendered at each such view's pose and the photograph
+// is turned when it matches turned (by 3.5-10.5 dB on every one of them, measured). The check uses
+// no held-out view to build anything, and it changes nothing when the photographs fit as they are.
+std::vector<OrientationCheck> orientOtherConfiguration(std::vector<PosedImage>& views) {
+  std::vector<OrientationCheck> checks;
+  if (views.empty()) return checks;
+  const Eigen::Vector3d first_x = views.front().pose.rotation.row(0).transpose();
+  const auto other = [&](const PosedImage& v) { return v.pose.rotation.row(0).dot(first_x) < 0; };
+  std::vector<PosedImage> reference;
+  for (size_t i = 0; i < views.size(); ++i)
+    if (!other(views[i]) && i % 3 != 2) reference.push_back(views[i]);
+  bool any_other = false;
+  for (const PosedImage& v : views) any_other = any_other || other(v);
+  if (!any_other) return checks;
+  const OfflineResult built = buildFromPosedImages(reference, CaptureOptions{});
+  if (!built.message.empty()) return checks;
+  IbrRenderer renderer;
+  renderer.setModel(built.model);
+  for (size_t i = 0; i < views.size(); ++i) {
+    if (!other(views[i])) continue;
+    const RenderedView render =
+        renderModelAtPose(renderer, views[i].pose, views[i].intrinsics.withoutDistortion(), RenderSettings{});
+    cv::Mat turned;
+    cv::rotate(views[i].image, turned, cv::ROTATE_180);
+    OrientationCheck check{views[i].name, int(i), score(render, views[i].image, objectMask(views[i].image)).psnr,
+                           score(render, turned, objectMask(turned)).psnr};
+    if (check.turned()) views[i].image = turned;
+    checks.push_back(check);
+  }
+  return checks;
+}
+
+// Views with a par-file index above `last_index` are left out altogether (the diagnostic model of
+// views 1-31 only).
+std::unique_ptr<RealModel> buildModel(const std::string& folder, size_t last_index) {
+  auto model = std::make_unique<RealModel>();
+  const auto dataset = hal::readMiddlebury(folder);
+  if (!dataset) {
+    model->why_not = "not in the shared data: " + folder;
+    return model;
+  }
+  std::vector<PosedImage> views;
+  for (size_t i = 0; i < dataset->views.size() && i <= last_index; ++i) {
+    PosedImage view;
+    view.image = cv::imread(dataset->views[i].image_path.string(), cv::IMREAD_COLOR);
+    view.intrinsics = *dataset->intrinsicsOf(i);
+    view.pose = *dataset->views[i].ground_truth;
+    view.name = dataset->views[i].name;
+    if (view.image.empty()) {
+      model->why_not = "cannot read " + dataset->views[i].image_path.string();
+      return model;
+    }
+    views.push_back(std::move(view));
+  }
+  model->orientation = orientOtherConfiguration(views);
+  for (size_t i = 0; i < views.size(); ++i) {
+    if (i % 3 == 2) {
+      HeldOutView held{std::move(views[i]), int(i), {}};
+      held.object = objectMask(held.view.image);
+      model->held_out.push_back(std::move(held));
+    } else {
+      model->training.push_back(std::move(views[i]));
+    }
+  }
+  model->built = buildFromPosedImages(model->training, CaptureOptions{});
+  model->why_not = model->built.message;
+  return model;
+}
+// Each model is built once per process (the build is most of the test's time).
+const RealModel& realModel(const std::string& name, size_t last_index = SIZE_MAX) {
+  static std::map<std::pair<std::string, size_t>, std::unique_ptr<RealModel>> models;
+  auto& slot = models[{name, last_index}];
+  if (!slot) slot = buildModel(sharedData(name), last_index);
+  return *slot;
+}
+
 struct Row {
   int k = 0;
   bool visibility = false;
+  Weighting weighting = Weighting::Relative;
   std::vector<ViewScore> views;  // one per held-out view, in held_out order
 };
 
@@ -144,39 +200,48 @@ double meanCoverage(const Row& row, int first_index = 0, int last_index = 1 << 3
   return n ? sum / n : 0.0;
 }
 
-// Renders every held-out view for k = 1..3, visibility off / on.
-std::vector<Row> measure(const RealModel& model, std::vector<RenderedView>* k3_renders = nullptr) {
+// Renders every held-out view for k = 1..3, visibility off / on, with the relative weights (the
+// default), then k = 2, 3 with the paper's (k = 1 has one camera: the weighting changes nothing).
+std::vector<Row> measure(const RealModel& model) {
   IbrRenderer renderer;
   renderer.setModel(model.built.model);
   std::vector<Row> rows;
-  for (int k = 1; k <= 3; ++k) {
-    for (bool visibility : {false, true}) {
-      RenderSettings settings;
-      settings.k = k;
-      settings.visibility = visibility;
-      Row row{k, visibility, {}};
-      for (const auto& held : model.held_out) {
-        const RenderedView render =
-            renderModelAtPose(renderer, held.view.pose, held.view.intrinsics.withoutDistortion(), settings);
-        row.views.push_back(score(render, held.view.image, held.object));
-        if (k3_renders && k == 3 && !visibility) k3_renders->push_back(render);
+  for (Weighting weighting : {Weighting::Relative, Weighting::Paper}) {
+    for (int k = weighting == Weighting::Paper ? 2 : 1; k <= 3; ++k) {
+      for (bool visibility : {false, true}) {
+        RenderSettings settings;
+        settings.k = k;
+        settings.visibility = visibility;
+        settings.weights.weighting = weighting;
+        Row row{k, visibility, weighting, {}};
+        for (const auto& held : model.held_out) {
+          const RenderedView render =
+              renderModelAtPose(renderer, held.view.pose, held.view.intrinsics.withoutDistortion(), settings);
+          row.views.push_back(score(render, held.view.image, held.object));
+        }
+        rows.push_back(std::move(row));
       }
-      rows.push_back(std::move(row));
     }
   }
   return rows;
+}
+
+const Row& rowOf(const std::vector<Row>& rows, int k, bool visibility, Weighting weighting = Weighting::Relative) {
+  for (const Row& row : rows)
+    if (row.k == k && row.visibility == visibility && row.weighting == weighting) return row;
+  throw std::logic_error("no such row");
 }
 
 void printTable(const std::string& name, const RealModel& model, const std::vector<Row>& rows) {
   std::cout << name << ": " << model.training.size() << " training views, " << model.held_out.size()
             << " held out, " << model.built.model.vertices.size() << " vertices, "
             << model.built.model.triangles.size() << " triangles\n";
-  std::cout << "| dataset | k | visibility | PSNR dB (object, covered) | coverage of the object |\n";
-  std::cout << "|---|---|---|---|---|\n";
+  std::cout << "| dataset | k | weights | visibility | PSNR dB (object, covered) | coverage of the object |\n";
+  std::cout << "|---|---|---|---|---|---|\n";
   for (const Row& row : rows) {
-    char line[160];
-    std::snprintf(line, sizeof line, "| %s | %d | %s | %.2f | %.3f |\n", name.c_str(), row.k,
-                  row.visibility ? "on" : "off", meanPsnr(row), meanCoverage(row));
+    char line[200];
+    std::snprintf(line, sizeof line, "| %s | %d | %s | %s | %.2f | %.3f |\n", name.c_str(), row.k,
+                  weightingName(row.weighting).c_str(), row.visibility ? "on" : "off", meanPsnr(row), meanCoverage(row));
     std::cout << line;
   }
 }
@@ -191,57 +256,70 @@ class IbrRealData : public ::testing::Test {
 
 }  // namespace
 
+// The photographs of the gantry's other configuration (templeRing views 32-47) are checked
+// against their calibration before anything is built: each must fit clearly one way up.
+TEST_F(IbrRealData, TempleRingPhotographsFitTheirCalibration) {
+  const RealModel& model = realModel("templeRing");
+  if (model.training.empty() && model.held_out.empty()) GTEST_SKIP() << model.why_not;
+  ASSERT_TRUE(model.why_not.empty()) << model.why_not;
+  ASSERT_EQ(model.orientation.size(), 16u) << "templeRing views 32-47 are rolled half a turn against views 1-31";
+  int turned = 0;
+  for (const OrientationCheck& c : model.orientation) {
+    std::printf("  %s: %.2f dB as it is, %.2f dB turned 180 deg: %s\n", c.name.c_str(), c.as_is_db, c.turned_db,
+                c.turned() ? "turned" : "as it is");
+    EXPECT_GT(std::abs(c.turned_db - c.as_is_db), 2.0) << c.name << ": neither way up fits clearly";
+    turned += c.turned();
+  }
+  std::printf("templeRing: %d of %zu photographs of the other gantry configuration turned by 180 degrees\n", turned,
+              model.orientation.size());
+}
+
 TEST_F(IbrRealData, TempleRingHeldOutViews) {
   const RealModel& model = realModel("templeRing");
   if (model.training.empty() && model.held_out.empty()) GTEST_SKIP() << model.why_not;
   ASSERT_TRUE(model.why_not.empty()) << model.why_not;
   ASSERT_EQ(model.held_out.size(), 15u);
-  std::vector<RenderedView> k3;
-  const std::vector<Row> rows = measure(model, &k3);
+  const std::vector<Row> rows = measure(model);
   printTable("templeRing", model, rows);
 
-  // Per ring (views 1-31 lower, 32-47 upper; indices are 0-based), and every held-out view's k = 3
-  // render also scored against its photograph turned by 180 degrees: a photograph turned relative
-  // to its calibration scores better turned.
+  // Per gantry configuration (views 1-31, 32-47; indices are 0-based), and per view.
   const auto& held = model.held_out;
   for (const Row& row : rows) {
-    std::printf("templeRing k=%d visibility %-3s lower ring %.2f dB / %.3f, upper ring %.2f dB / %.3f\n", row.k,
-                row.visibility ? "on" : "off", meanPsnr(row, 0, 30, &held), meanCoverage(row, 0, 30, &held),
-                meanPsnr(row, 31, 46, &held), meanCoverage(row, 31, 46, &held));
+    std::printf("templeRing k=%d %-8s weights, visibility %-3s: views 1-31 %.2f dB / %.3f, views 32-47 %.2f dB / %.3f\n",
+                row.k, weightingName(row.weighting).c_str(), row.visibility ? "on" : "off", meanPsnr(row, 0, 30, &held),
+                meanCoverage(row, 0, 30, &held), meanPsnr(row, 31, 46, &held), meanCoverage(row, 31, 46, &held));
   }
-  for (size_t i = 0; i < held.size(); ++i) {
-    cv::Mat turned, turned_object;
-    cv::rotate(held[i].view.image, turned, cv::ROTATE_180);
-    cv::rotate(held[i].object, turned_object, cv::ROTATE_180);
-    const ViewScore as_is = score(k3[i], held[i].view.image, held[i].object);
-    const ViewScore rotated = score(k3[i], turned, turned_object);
-    std::printf("  %s (k=3, visibility off): %.2f dB / coverage %.3f as is, %.2f dB / %.3f turned 180 deg\n",
-                held[i].view.name.c_str(), as_is.psnr, as_is.coverage, rotated.psnr, rotated.coverage);
-  }
+  const Row& k1 = rowOf(rows, 1, false);
+  const Row& k3 = rowOf(rows, 3, false);
+  const Row& k3_paper = rowOf(rows, 3, false, Weighting::Paper);
+  for (size_t i = 0; i < held.size(); ++i)
+    std::printf("  %s: k=1 %.2f dB, k=3 %.2f dB, k=3 paper weights %.2f dB\n", held[i].view.name.c_str(), k1.views[i].psnr,
+                k3.views[i].psnr, k3_paper.views[i].psnr);
 
-  // Measured (docs/rendering.md): k = 3 does NOT beat k = 1 over all templeRing held-out views
-  // (16.54 vs 16.77 dB); it does on the upper ring (14.32 vs 12.89 dB), where the nearest
-  // camera alone is a poor texture source. The paper's weights are nearly equal for cameras one
-  // and two ring steps away (cosines 0.99 and 0.97), so k = 3 is close to a plain average of
-  // three cameras, and the offline mesh is not precise enough for that average to stay sharp.
-  const Row& k1 = rows[0];
-  const Row& k3_plain = rows[4];
-  std::printf("templeRing all views: k=3 %.2f dB vs k=1 %.2f dB (visibility off)\n", meanPsnr(k3_plain), meanPsnr(k1));
-  EXPECT_GT(meanPsnr(k3_plain, 31, 46, &held), meanPsnr(k1, 31, 46, &held) + 0.5)
-      << "upper ring: k = 3 must beat k = 1";
+  // Measured (docs/rendering.md): k = 3 beats k = 1 by 0.93 dB (21.91 vs 20.98) with visibility off,
+  // 0.75 dB on (21.11 vs 20.36); 1.0 dB without templeR0030 too. With the paper's weights it does
+  // not (20.88): templeR0030 is taken where templeR0001 was, k = 1 reproduces it at 39 dB, and the
+  // paper's nearly flat weights average its neighbours in (25 dB); the relative weights keep 38.9.
+  for (bool visibility : {false, true}) {
+    SCOPED_TRACE(visibility ? "visibility on" : "visibility off");
+    EXPECT_GT(meanPsnr(rowOf(rows, 3, visibility)), meanPsnr(rowOf(rows, 1, visibility)) + 0.5) << "k = 3 must beat k = 1";
+    EXPECT_GT(meanPsnr(rowOf(rows, 3, visibility)), meanPsnr(rowOf(rows, 3, visibility, Weighting::Paper)) + 0.5)
+        << "the relative weights must beat the paper's at k = 3";
+  }
   for (const Row& row : rows) {
-    SCOPED_TRACE("k=" + std::to_string(row.k) + (row.visibility ? " visibility on" : " visibility off"));
-    EXPECT_GT(meanCoverage(row), 0.93);  // measured 0.966-0.973
-    EXPECT_GT(meanPsnr(row), 15.0);      // measured 16.07-16.99: a misregistered render falls to 9-11 dB
+    SCOPED_TRACE("k=" + std::to_string(row.k) + " " + weightingName(row.weighting) +
+                 (row.visibility ? " visibility on" : " visibility off"));
+    EXPECT_GT(meanCoverage(row), 0.95);  // measured 0.973-0.976
+    EXPECT_GT(meanPsnr(row), 19.0);      // measured 20.36-21.91: a misregistered render falls to 9-13 dB
   }
 }
 
-TEST_F(IbrRealData, TempleRingLowerRingOnly) {
+TEST_F(IbrRealData, TempleRingFirstConfigurationOnly) {
   const RealModel& model = realModel("templeRing", 30);
   if (model.training.empty() && model.held_out.empty()) GTEST_SKIP() << model.why_not;
   ASSERT_TRUE(model.why_not.empty()) << model.why_not;
   const std::vector<Row> rows = measure(model);
-  printTable("templeRing lower ring", model, rows);
+  printTable("templeRing views 1-31", model, rows);
   for (const Row& row : rows) EXPECT_GT(meanCoverage(row), 0.92);  // measured 0.962-0.966
 }
 
@@ -249,13 +327,18 @@ TEST_F(IbrRealData, DinoIsReported) {
   const RealModel& model = realModel("dino");
   if (model.training.empty() && model.held_out.empty()) GTEST_SKIP() << model.why_not;
   ASSERT_TRUE(model.why_not.empty()) << model.why_not;
+  EXPECT_TRUE(model.orientation.empty()) << "dino has one gantry configuration";
   const std::vector<Row> rows = measure(model);
   printTable("dino", model, rows);
-  EXPECT_GT(meanPsnr(rows[4]), meanPsnr(rows[0]) + 0.5) << "k = 3 must beat k = 1";  // measured 26.22 vs 25.05
-  EXPECT_GT(meanPsnr(rows[5]), meanPsnr(rows[1]) + 0.5) << "also with the visibility test";  // 25.86 vs 24.99
+  for (bool visibility : {false, true}) {
+    SCOPED_TRACE(visibility ? "visibility on" : "visibility off");
+    EXPECT_GT(meanPsnr(rowOf(rows, 3, visibility)), meanPsnr(rowOf(rows, 1, visibility)) + 1.0)
+        << "k = 3 must beat k = 1";  // measured 27.24 vs 25.05 (off), 26.76 vs 24.99 (on)
+  }
   for (const Row& row : rows) {
-    SCOPED_TRACE("k=" + std::to_string(row.k) + (row.visibility ? " visibility on" : " visibility off"));
+    SCOPED_TRACE("k=" + std::to_string(row.k) + " " + weightingName(row.weighting) +
+                 (row.visibility ? " visibility on" : " visibility off"));
     EXPECT_GT(meanCoverage(row), 0.92);  // measured 0.960-0.962
-    EXPECT_GT(meanPsnr(row), 23.0);      // measured 24.99-27.15
+    EXPECT_GT(meanPsnr(row), 23.0);      // measured 24.99-27.24
   }
 }

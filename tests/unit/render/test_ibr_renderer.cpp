@@ -47,6 +47,7 @@ reference::Params referenceParams(const RenderSettings& s) {
   reference::Params p;
   p.k = s.k;
   p.alpha = s.weights.alpha, p.beta = s.weights.beta, p.gamma = s.weights.gamma, p.v_min = s.weights.v_min;
+  p.relative_weights = s.weights.weighting == Weighting::Relative;
   p.visibility = s.visibility;
   p.visibility_tolerance = s.visibility_tolerance;
   p.visibility_downscale = s.visibility_downscale;
@@ -91,21 +92,25 @@ TEST_F(IbrRendererTest, MatchesCpuReferenceForEveryKAndBlendMode) {
   const TexturedModel& model = smallScene().model;
   IbrRenderer renderer;
   renderer.setModel(model);
-  for (BlendMode mode : {BlendMode::Fans, BlendMode::SinglePass}) {
-    for (int k = 1; k <= 3; ++k) {
-      RenderSettings settings;
-      settings.k = k;
-      settings.blend = mode;
-      const RenderedView gpu = renderModelAtPose(renderer, heldOutPose(), smallView(), settings);
-      const reference::Image ref = reference::render(model, heldOutPose(), smallView(), referenceParams(settings));
-      const Agreement a = compare(gpu, ref);
-      SCOPED_TRACE(blendModeName(mode) + " k=" + std::to_string(k));
-      std::printf("%s k=%d: PSNR %.1f dB over %d px, coverage mismatch %.4f, depth p99 %.2e\n", blendModeName(mode).c_str(), k,
-                  a.psnr, a.covered, a.coverage_mismatch, a.depth_p99);
-      EXPECT_GT(a.covered, 8000);
-      EXPECT_GE(a.psnr, 40.0);
-      EXPECT_LT(a.coverage_mismatch, 0.02);
-      EXPECT_LT(a.depth_p99, 1e-4);
+  for (Weighting weighting : {Weighting::Relative, Weighting::Paper}) {
+    for (BlendMode mode : {BlendMode::Fans, BlendMode::SinglePass}) {
+      for (int k = 1; k <= 3; ++k) {
+        RenderSettings settings;
+        settings.k = k;
+        settings.blend = mode;
+        settings.weights.weighting = weighting;
+        const RenderedView gpu = renderModelAtPose(renderer, heldOutPose(), smallView(), settings);
+        const reference::Image ref = reference::render(model, heldOutPose(), smallView(), referenceParams(settings));
+        const Agreement a = compare(gpu, ref);
+        const std::string name = weightingName(weighting) + " weights, " + blendModeName(mode) + " k=" + std::to_string(k);
+        SCOPED_TRACE(name);
+        std::printf("%s: PSNR %.1f dB over %d px, coverage mismatch %.4f, depth p99 %.2e\n", name.c_str(), a.psnr, a.covered,
+                    a.coverage_mismatch, a.depth_p99);
+        EXPECT_GT(a.covered, 8000);
+        EXPECT_GE(a.psnr, 40.0);
+        EXPECT_LT(a.coverage_mismatch, 0.02);
+        EXPECT_LT(a.depth_p99, 1e-4);
+      }
     }
   }
 }
