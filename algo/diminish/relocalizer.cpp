@@ -2,12 +2,17 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
 #include <memory>
 #include <utility>
 
+#include <opencv2/core/hal/hal.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/feature_tracking.h"
+#include "capture/two_view_geometry.h"
 #include "diminish/mesh_depth.h"
 
 namespace diminish {
@@ -44,10 +49,41 @@ double correlation(const cv::Mat& a, const cv::Mat& b, const cv::Mat& weight) {
 
 Relocalizer::Relocalizer(const TrackingOptions& options)
     : options_(options),
-      orb_(cv::ORB::create(std::max(1, options.orb_features))),
+      orb_(cv::ORB::create(std::max(1, options.orb_features) * kOversampling)),
       roi_kernel_(options.roi_margin_px > 0 ? cv::getStructuringElement(
                                                   cv::MORPH_RECT, cv::Size(2 * options.roi_margin_px + 1, 2 * options.roi_margin_px + 1))
                                             : cv::Mat()) {}
+
+void Relocalizer::detectSpread(const cv::Mat& grey, const cv::Mat& mask, std::vector<cv::KeyPoint>& keypoints,
+                               cv::Mat& descriptors) {
+  // ORB keeps the strongest features of the whole image. A strongly textured object (the
+  // object to diminish itself: eval's pasted box took ~200 of 1000 features on dino and left
+  // the dinosaur a third of the matches it needs) then starves the rest of the scene. So more
+  // are detected, and the budget is dealt out over a grid of cells in turns, strongest first.
+  orb_->detect(grey, detected_, mask);
+  const int cell = std::max(32, std::min(grey.cols, grey.rows) / 3);
+  const int columns = (grey.cols + cell - 1) / cell, rows = (grey.rows + cell - 1) / cell;
+  cells_.resize(size_t(columns * rows));
+  for (auto& c : cells_) c.clear();
+  for (const cv::KeyPoint& k : detected_) {
+    const int x = std::clamp(int(k.pt.x) / cell, 0, columns - 1), y = std::clamp(int(k.pt.y) / cell, 0, rows - 1);
+    cells_[size_t(y * columns + x)].push_back(&k);
+  }
+  for (auto& c : cells_)
+    std::sort(c.begin(), c.end(), [](const cv::KeyPoint* a, const cv::KeyPoint* b) { return a->response > b->response; });
+  keypoints.clear();
+  const size_t budget = size_t(std::max(1, options_.orb_features));
+  for (size_t turn = 0; keypoints.size() < budget; ++turn) {
+    bool any = false;
+    for (const auto& c : cells_)
+      if (turn < c.size() && keypoints.size() < budget) {
+        keypoints.push_back(*c[turn]);
+        any = true;
+      }
+    if (!any) break;
+  }
+  orb_->compute(grey, keypoints, descriptors);
+}
 
 void Relocalizer::makeThumbnail(const cv::Mat& grey, const cv::Mat& exclude, cv::Mat& thumbnail, cv::Mat& weight) {
   // A fixed size for every image (4:3), so that any keyframe compares with any live frame.
@@ -67,12 +103,51 @@ void Relocalizer::makeThumbnail(const cv::Mat& grey, const cv::Mat& exclude, cv:
   }
 }
 
-void Relocalizer::build(const TexturedModel& model) {
-  entries_.clear();
-  std::vector<std::pair<CameraIntrinsics, std::unique_ptr<ImageUndistorter>>> undistorters;
-  cv::Mat grey_buffer, undistorted, depth_mask, unused_weight;
+namespace {
+
+// One keyframe's ORB features during build(): where they are, and their 3D from the mesh depth
+// (NaN where the mesh has none, or the depth straddles an edge).
+struct KeyframeFeatures {
+  int keyframe = -1;
+  WorldToCamera pose;
+  cv::Matx33d k;
   std::vector<cv::KeyPoint> keypoints;
   cv::Mat descriptors;
+  std::vector<Eigen::Vector3d> mesh_point;
+  cv::Mat grey;  // undistorted, for the thumbnail
+};
+
+bool finite(const Eigen::Vector3d& p) { return p.allFinite(); }
+
+// The fundamental matrix of two posed pinhole views: x_b^T F x_a = 0.
+Eigen::Matrix3d fundamental(const KeyframeFeatures& a, const KeyframeFeatures& b) {
+  const RelativePose m = relativePose(a.pose, b.pose);
+  Eigen::Matrix3d tx;
+  tx << 0, -m.translation.z(), m.translation.y(), m.translation.z(), 0, -m.translation.x(), -m.translation.y(),
+      m.translation.x(), 0;
+  Eigen::Matrix3d ka, kb;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      ka(r, c) = a.k(r, c);
+      kb(r, c) = b.k(r, c);
+    }
+  return kb.inverse().transpose() * tx * m.rotation * ka.inverse();
+}
+
+double epipolarDistance(const Eigen::Matrix3d& f, const cv::Point2f& xa, const cv::Point2f& xb) {
+  const Eigen::Vector3d line = f * Eigen::Vector3d(xa.x, xa.y, 1);
+  const double norm = std::hypot(line.x(), line.y());
+  return norm > 0 ? std::abs(line.dot(Eigen::Vector3d(xb.x, xb.y, 1))) / norm : 1e9;
+}
+
+}  // namespace
+
+void Relocalizer::build(const TexturedModel& model) {
+  entries_.clear();
+  stats_ = {};
+  std::vector<std::pair<CameraIntrinsics, std::unique_ptr<ImageUndistorter>>> undistorters;
+  cv::Mat grey_buffer, undistorted, depth_mask, unused_weight;
+  std::vector<KeyframeFeatures> views;
   for (size_t k = 0; k < model.keyframes.size(); ++k) {
     const Keyframe& kf = model.keyframes[k];
     if (kf.image.empty() || !kf.intrinsics.validationError().empty()) continue;
@@ -89,21 +164,130 @@ void Relocalizer::build(const TexturedModel& model) {
     const CameraIntrinsics pinhole = kf.intrinsics.withoutDistortion();
     const cv::Mat depth = renderMeshDepth(model, kf.pose, pinhole);
     cv::compare(depth, 0, depth_mask, cv::CMP_GT);
-    orb_->detectAndCompute(*grey, depth_mask, keypoints, descriptors);
-    Entry entry;
-    entry.keyframe = int(k);
+    KeyframeFeatures v;
+    v.keyframe = int(k);
+    v.pose = kf.pose;
+    v.k = pinhole.cameraMatrix();
+    detectSpread(*grey, depth_mask, v.keypoints, v.descriptors);
     const CameraToWorld to_world = kf.pose.inverse();
-    for (size_t i = 0; i < keypoints.size(); ++i) {
-      const cv::Point2f& p = keypoints[i].pt;
+    v.mesh_point.assign(v.keypoints.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+    for (size_t i = 0; i < v.keypoints.size(); ++i) {
+      const cv::Point2f& p = v.keypoints[i].pt;
       const float z = surfaceDepthAt(depth, p, options_.max_depth_step);
-      if (!(z > 0)) continue;
-      const Eigen::Vector3d w =
-          to_world.apply(Eigen::Vector3d((p.x - pinhole.cx) / pinhole.fx * z, (p.y - pinhole.cy) / pinhole.fy * z, z));
-      entry.points.emplace_back(float(w.x()), float(w.y()), float(w.z()));
-      entry.descriptors.push_back(descriptors.row(int(i)));
+      if (z > 0)
+        v.mesh_point[i] =
+            to_world.apply(Eigen::Vector3d((p.x - pinhole.cx) / pinhole.fx * z, (p.y - pinhole.cy) / pinhole.fy * z, z));
     }
+    grey->copyTo(v.grey);
+    views.push_back(std::move(v));
+  }
+
+  // The features' 3D positions. The mesh interpolates between its vertices, so away from them
+  // its depth can be off the surface (a coarse mesh bridges the gaps between columns); such
+  // points are consistently wrong, and many of them pull a PnP pose towards the keyframe they
+  // came from (measured on templeRing: 1.6 deg from the keyframe, 6.4 deg from the truth, for a
+  // view 7.7 deg away). So each feature is matched in the neighbouring keyframes (known poses,
+  // epipolar check) and placed where the views agree: triangulated when at least two
+  // neighbours agree on one point (two views alone always agree with a match near its epipolar
+  // line, right or wrong: on the weak texture of dino most such points were wrong) and the
+  // rays meet at a usable angle; else at the mesh depth when a neighbour sees it there (short
+  // baselines of a video capture, smooth surfaces). A feature no neighbour confirms is left out.
+  const double min_angle = options_.relocalization_min_angle_deg * M_PI / 180;
+  const double max_error = options_.relocalization_max_point_error_px;
+  struct Seen {
+    size_t view;
+    cv::Point2f pixel;
+  };
+  std::vector<std::vector<Seen>> seen;  // per feature of the keyframe: its matches in the neighbours
+  std::vector<std::vector<cv::DMatch>> knn;
+  std::vector<std::pair<double, size_t>> nearest;
+  std::vector<WorldToCamera> poses;
+  std::vector<Eigen::Vector2d> normalised;
+  std::vector<Eigen::Vector3d> point;
+  std::vector<char> placed;
+  const auto errorIn = [&](size_t view, const cv::Point2f& pixel, const Eigen::Vector3d& x) {
+    const KeyframeFeatures& v = views[view];
+    if (!(v.pose.apply(x).z() > 0)) return std::numeric_limits<double>::infinity();
+    return (projectIdeal(v.k, v.pose, x) - Eigen::Vector2d(pixel.x, pixel.y)).norm();
+  };
+  for (size_t a = 0; a < views.size(); ++a) {
+    const KeyframeFeatures& va = views[a];
+    // Neighbours: the nearest camera centres among the keyframes that look the same way.
+    nearest.clear();
+    for (size_t b = 0; b < views.size(); ++b) {
+      if (b == a || views[b].descriptors.empty()) continue;
+      if (va.pose.opticalAxis().dot(views[b].pose.opticalAxis()) < std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180))
+        continue;
+      nearest.emplace_back((va.pose.cameraCentre() - views[b].pose.cameraCentre()).norm(), b);
+    }
+    std::sort(nearest.begin(), nearest.end());
+    nearest.resize(std::min(nearest.size(), size_t(std::max(0, options_.relocalization_neighbours))));
+    seen.assign(va.keypoints.size(), {});
+    for (const auto& [distance, b] : nearest) {
+      if (va.descriptors.empty()) break;
+      const KeyframeFeatures& vb = views[b];
+      const Eigen::Matrix3d f = fundamental(va, vb);
+      knn.clear();
+      matcher_.knnMatch(va.descriptors, vb.descriptors, knn, 2);
+      for (const auto& m : knn) {
+        if (m.empty()) continue;
+        if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
+        const cv::Point2f& xa = va.keypoints[size_t(m[0].queryIdx)].pt;
+        const cv::Point2f& xb = vb.keypoints[size_t(m[0].trainIdx)].pt;
+        if (epipolarDistance(f, xa, xb) <= max_error) seen[size_t(m[0].queryIdx)].push_back({b, xb});
+      }
+    }
+    point.assign(va.keypoints.size(), Eigen::Vector3d::Zero());
+    placed.assign(va.keypoints.size(), 0);
+    for (size_t i = 0; i < va.keypoints.size(); ++i) {
+      if (seen[i].empty()) continue;
+      const cv::Point2f& xa = va.keypoints[i].pt;
+      // Triangulated from all the views, once more from those that agree with it.
+      std::vector<Seen> agree = seen[i];
+      Eigen::Vector3d x = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+      for (int round = 0; round < 2 && agree.size() >= 2; ++round) {
+        poses.assign(1, va.pose);
+        normalised.assign(1, toNormalised(va.k, xa));
+        for (const Seen& o : agree) {
+          poses.push_back(views[o.view].pose);
+          normalised.push_back(toNormalised(views[o.view].k, o.pixel));
+        }
+        x = triangulateLinear(poses, normalised);
+        if (!x.allFinite() || errorIn(a, xa, x) > max_error) {
+          agree.clear();
+          break;
+        }
+        std::vector<Seen> kept;
+        for (const Seen& o : agree)
+          if (errorIn(o.view, o.pixel, x) <= max_error) kept.push_back(o);
+        agree.swap(kept);
+      }
+      double widest = 0;
+      for (const Seen& o : agree) widest = std::max(widest, triangulationAngle(x, va.pose.cameraCentre(), views[o.view].pose.cameraCentre()));
+      if (agree.size() >= 2 && x.allFinite() && widest >= min_angle) {
+        point[i] = x;
+        placed[i] = 2;
+        continue;
+      }
+      if (!finite(va.mesh_point[i])) continue;
+      for (const Seen& o : seen[i])
+        if (errorIn(o.view, o.pixel, va.mesh_point[i]) <= max_error) {
+          point[i] = va.mesh_point[i];
+          placed[i] = 1;
+          break;
+        }
+    }
+    Entry entry;
+    entry.keyframe = va.keyframe;
+    for (size_t i = 0; i < va.keypoints.size(); ++i) {
+      if (!placed[i]) continue;
+      (placed[i] == 2 ? stats_.triangulated : stats_.mesh_confirmed)++;
+      entry.points.emplace_back(float(point[i].x()), float(point[i].y()), float(point[i].z()));
+      entry.descriptors.push_back(va.descriptors.row(int(i)));
+    }
+    stats_.unconfirmed += va.keypoints.size() - entry.points.size();
     if (int(entry.points.size()) < options_.min_relocalization_inliers) continue;
-    makeThumbnail(*grey, cv::Mat(), entry.thumbnail, unused_weight);
+    makeThumbnail(va.grey, cv::Mat(), entry.thumbnail, unused_weight);
     entries_.push_back(std::move(entry));
   }
 }
@@ -151,23 +335,33 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     }
     cv::compare(feature_mask_, 0, feature_mask_, cv::CMP_EQ);
   }
-  orb_->detectAndCompute(live_grey, feature_mask_, keypoints_, descriptors_);
+  detectSpread(live_grey, feature_mask_, keypoints_, descriptors_);
   result.corners = int(keypoints_.size());
   if (result.corners < options_.min_relocalization_inliers) {
     result.failure = "too few ORB features in the live frame";
     return result;
   }
 
-  // ---- Per candidate: ratio-test matches to its 3D points, EPnP + RANSAC, refinement, gate ----
+  // ---- Per candidate: ratio-test matches to its 3D points, EPnP + RANSAC, refinement, gate;
+  // then all the candidates' matches together (a view between two keyframes, as in the middle
+  // of a gap, shares part of the scene with each, and enough with neither alone) ----
   PoseSolver::Gate gate;
   gate.reprojection_px = options_.relocalization_reprojection_px;
   gate.iterations = options_.relocalization_ransac_iterations;
   gate.min_inliers = options_.min_relocalization_inliers;
   gate.min_inlier_ratio = options_.min_relocalization_inlier_ratio;
-  gate.max_rms_px = options_.max_rms_px;
+  gate.max_rms_px = options_.max_relocalization_rms_px;
   const cv::Matx33d k = live_view.cameraMatrix();
   result.failure = "no keyframe matched";
   bool have_best = false;
+  const auto keepBetter = [&](const TrackingResult& attempt) {
+    // One that passes the gate beats one that does not, then more inliers.
+    if (!have_best || (attempt.ok && !result.ok) || (attempt.ok == result.ok && attempt.inliers > result.inliers)) {
+      result = attempt;
+      have_best = true;
+    }
+  };
+  pooled_.assign(keypoints_.size(), {});
   for (size_t c = 0; c < wanted; ++c) {
     const Entry& entry = entries_[scores_[c].second];
     candidates_.push_back(entry.keyframe);
@@ -180,20 +374,85 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
       object_.push_back(entry.points[size_t(m[0].trainIdx)]);
       image_.push_back(keypoints_[size_t(m[0].queryIdx)].pt);
+      Guided& pooled = pooled_[size_t(m[0].queryIdx)];  // per live feature, the closest descriptor
+      if (int(m[0].distance) < pooled.distance) pooled = {int(m[0].distance), entry.points[size_t(m[0].trainIdx)]};
     }
     TrackingResult attempt;
     attempt.corners = result.corners;
     attempt.tracked = int(object_.size());
     attempt.keyframe = entry.keyframe;
     solver_.solve(object_, image_, k, nullptr, gate, attempt);
-    // The best attempt: one that passes the gate beats one that does not, then more inliers.
-    const bool better = !have_best || (attempt.ok && !result.ok) ||
-                        (attempt.ok == result.ok && attempt.inliers > result.inliers);
-    if (better) {
-      result = attempt;
-      have_best = true;
+    keepBetter(attempt);
+  }
+  if (wanted > 1) {
+    object_.clear();
+    image_.clear();
+    for (size_t q = 0; q < pooled_.size(); ++q)
+      if (pooled_[q].distance < Guided{}.distance) {
+        object_.push_back(pooled_[q].point);
+        image_.push_back(keypoints_[q].pt);
+      }
+    TrackingResult attempt;
+    attempt.corners = result.corners;
+    attempt.tracked = int(object_.size());
+    attempt.keyframe = candidates_.front();
+    solver_.solve(object_, image_, k, nullptr, gate, attempt);
+    keepBetter(attempt);
+  }
+  if (result.inliers < options_.min_guided_inliers) return result;
+
+  // ---- Search by projection: every retrieved keyframe's points projected with the best pose,
+  // each matched to the most similar live feature near its projection, then solved again from
+  // that pose. The ratio test against a whole keyframe throws away most right matches on weak
+  // or repeated texture (dino: 18 inliers of 87 matches at a pose 0.2 deg from the truth); near
+  // a projection there are few look-alikes, and a wrong first pose finds no consistent set. ----
+  const WorldToCamera first = result.pose;
+  const double radius2 = options_.relocalization_search_radius_px * options_.relocalization_search_radius_px;
+  const double fx = k(0, 0), fy = k(1, 1), cx = k(0, 2), cy = k(1, 2);
+  guided_.assign(keypoints_.size(), {});
+  int dbg_proj = 0, dbg_near = 0, dbg_hist[8] = {0};
+  for (size_t c = 0; c < wanted; ++c) {
+    const Entry& entry = entries_[scores_[c].second];
+    for (size_t p = 0; p < entry.points.size(); ++p) {
+      const Eigen::Vector3d x = first.apply(Eigen::Vector3d(entry.points[p].x, entry.points[p].y, entry.points[p].z));
+      if (!(x.z() > 0)) continue;
+      const double u = fx * x.x() / x.z() + cx, v = fy * x.y() / x.z() + cy;
+      int best = -1, best_distance = 256, second = 256;
+      for (size_t q = 0; q < keypoints_.size(); ++q) {
+        const double du = keypoints_[q].pt.x - u, dv = keypoints_[q].pt.y - v;
+        if (du * du + dv * dv > radius2) continue;
+        const int d = cv::hal::normHamming(descriptors_.ptr(int(q)), entry.descriptors.ptr(int(p)), descriptors_.cols);
+        if (d < best_distance) {
+          second = best_distance;
+          best_distance = d;
+          best = int(q);
+        } else if (d < second) {
+          second = d;
+        }
+      }
+      if (std::getenv("HE_DEBUG")) { dbg_proj++; if (best >= 0) { dbg_near++; dbg_hist[std::min(7, best_distance / 32)]++; } }
+      if (best < 0 || best_distance > options_.relocalization_max_hamming ||
+          !(best_distance < options_.orb_ratio * second || second == 256))
+        continue;
+      Guided& g = guided_[size_t(best)];  // one point per live feature: the most similar
+      if (best_distance < g.distance) g = {best_distance, entry.points[p]};
     }
   }
+  object_.clear();
+  image_.clear();
+  for (size_t q = 0; q < guided_.size(); ++q)
+    if (guided_[q].distance <= options_.relocalization_max_hamming) {
+      object_.push_back(guided_[q].point);
+      image_.push_back(keypoints_[q].pt);
+    }
+  TrackingResult attempt;
+  attempt.corners = result.corners;
+  attempt.tracked = int(object_.size());
+  attempt.keyframe = result.keyframe;
+  solver_.solve(object_, image_, k, &first, gate, attempt);
+  if (std::getenv("HE_DEBUG")) std::fprintf(stderr, "debug: guided: projected %d, near %d, hamming/32 hist %d %d %d %d %d %d %d %d\n", dbg_proj, dbg_near, dbg_hist[0], dbg_hist[1], dbg_hist[2], dbg_hist[3], dbg_hist[4], dbg_hist[5], dbg_hist[6], dbg_hist[7]);
+  if (std::getenv("HE_DEBUG")) std::fprintf(stderr, "debug: guided: %zu matches, %d inliers rms %.2f ok %d (%s)\n", object_.size(), attempt.inliers, attempt.rms_px, attempt.ok, attempt.failure);
+  keepBetter(attempt);
   return result;
 }
 

@@ -29,6 +29,13 @@ class Relocalizer {
   // relocalization needs, are left out (keyframeCount() says how many remain).
   void build(const TexturedModel& model);
   size_t keyframeCount() const { return entries_.size(); }
+  // How build() placed the keyframes' features in 3D.
+  struct BuildStats {
+    size_t triangulated = 0;    // from the matches in neighbouring keyframes
+    size_t mesh_confirmed = 0;  // at the mesh depth, which a neighbour's match agrees with
+    size_t unconfirmed = 0;     // no neighbour agreed: left out
+  };
+  const BuildStats& buildStats() const { return stats_; }
 
   // Initial pose / recovery after loss: retrieves the retrieval_candidates keyframes whose
   // thumbnails correlate best with the live frame's, matches ORB to their 3D points, PnP +
@@ -48,6 +55,9 @@ class Relocalizer {
     std::vector<cv::Point3f> points;  // world positions of the features
     cv::Mat thumbnail;                // CV_32F, blurred
   };
+  // ORB features spread over the image: orb_features of them, dealt out over a grid.
+  void detectSpread(const cv::Mat& grey, const cv::Mat& mask, std::vector<cv::KeyPoint>& keypoints, cv::Mat& descriptors);
+  static constexpr int kOversampling = 4;  // detected per feature kept
   // Blurred CV_32F thumbnail of `grey` and the weight of each of its pixels (1 outside the
   // excluded region, which counts for nothing).
   void makeThumbnail(const cv::Mat& grey, const cv::Mat& exclude, cv::Mat& thumbnail, cv::Mat& weight);
@@ -58,15 +68,23 @@ class Relocalizer {
   PoseSolver solver_;
   cv::Mat roi_kernel_;
   std::vector<Entry> entries_;
+  BuildStats stats_;
 
   // Buffers of relocalize().
   cv::Mat small_, thumbnail_, weight_, small_mask_, feature_mask_, descriptors_;
-  std::vector<cv::KeyPoint> keypoints_;
+  std::vector<cv::KeyPoint> keypoints_, detected_;
+  std::vector<std::vector<const cv::KeyPoint*>> cells_;
   std::vector<std::vector<cv::DMatch>> knn_;
   std::vector<cv::Point3f> object_;
   std::vector<cv::Point2f> image_;
   std::vector<std::pair<double, size_t>> scores_;
   std::vector<int> candidates_;
+  struct Guided {
+    int distance = 1 << 30;  // Hamming distance of the match; none yet
+    cv::Point3f point;
+  };
+  std::vector<Guided> guided_;  // per live feature: the point search by projection gave it
+  std::vector<Guided> pooled_;  // per live feature: its ratio-test match among all the candidates
 };
 
 }  // namespace diminish

@@ -9,7 +9,7 @@ namespace diminish {
 struct TrackingOptions {
   // ---- Tracking by synthesis: corners in the previous IBR image, LK into the live frame ----
   int max_corners = 300;          // Harris corners detected in the previous IBR image
-  double corner_quality = 0.01;   // goodFeaturesToTrack qualityLevel
+  double corner_quality = 0.001;  // goodFeaturesToTrack qualityLevel
   int corner_min_distance = 7;    // pixels between corners
   int coverage_margin_px = 4;     // corners this close to the rim of the IBR's coverage are left out
                                   // (the rim against the uncovered black is a corner the live frame lacks)
@@ -36,8 +36,22 @@ struct TrackingOptions {
   double min_relocalization_inlier_ratio = 0.2;  // inliers / ratio-test matches
   double orb_ratio = 0.8;                  // Lowe's ratio test on Hamming distances
   double relocalization_reprojection_px = 4.0;
+  // RMS error of the relocalization's inliers. Its own, not max_rms_px: ORB keypoints come from
+  // pyramid levels up to 3.6x coarser than LK's corners; at poses within 1.5 deg of the truth
+  // their inliers measured 0.9-2.4 px (cube, templeRing, dino), while a chance consensus spreads
+  // evenly over the 4 px disc (2.8 px). The pose is refined by synthesis and gated again after.
+  double max_relocalization_rms_px = 2.5;
   int relocalization_ransac_iterations = 500;
   int thumbnail_width = 40;                // retrieval thumbnails (blurred, zero-mean): 40 x 30 at 4:3
+  // Keyframe features get their 3D where neighbouring keyframes agree (relocalizer.h):
+  int relocalization_neighbours = 4;             // nearest keyframes each is matched with
+  double relocalization_neighbour_max_deg = 45;  // ... among those whose optical axes are this close
+  double relocalization_min_angle_deg = 2;       // triangulated when the rays meet at least this wide
+  double relocalization_max_point_error_px = 1.5;  // epipolar distance and reprojection error allowed
+  // Search by projection from the best first pose (relocalizer.cpp): tried when it has this many inliers,
+  int min_guided_inliers = 10;
+  double relocalization_search_radius_px = 15;  // live features this close to a point's projection
+  int relocalization_max_hamming = 128;         // ... and at most this far in ORB descriptor bits (of 256)
 };
 
 struct TrackingResult {

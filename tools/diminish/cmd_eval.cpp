@@ -21,10 +21,12 @@
 #include <iostream>
 #include <map>
 #include <optional>
+#include <cstdlib>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include "camera/datasets/readers.h"
 #include "camera/replay/open_replay_source.h"
@@ -38,6 +40,7 @@
 #include "eval/lighting.h"
 #include "eval/occluder.h"
 #include "eval/trajectory.h"
+#include "render/ibr_renderer.h"
 
 namespace diminish::tool {
 
@@ -199,23 +202,6 @@ eval::BoxOccluder placeBox(const std::vector<Eigen::Vector3d>& points, const Pre
     }
     return false;
   };
-  // Candidates in view with a margin in every held-out frame, nearest the target first.
-  std::vector<std::pair<double, Eigen::Vector3d>> candidates;
-  const auto onPlane = [&](const Eigen::Vector3d& x) { return plane && std::abs(plane->up.dot(x) - plane->offset) <= plane->tolerance; };
-  for (const Eigen::Vector3d& x : points) {
-    bool inside = true;
-    for (const WorldToCamera& pose : p.held_poses) {
-      const Eigen::Vector3d c = pose.apply(x);
-      if (c.z() <= 0) { inside = false; break; }
-      const Eigen::Vector2d px = view.project(c);
-      if (px.x() < 0.2 * view.width || px.x() > 0.8 * view.width || px.y() < 0.3 * view.height || px.y() > 0.85 * view.height) {
-        inside = false;
-        break;
-      }
-    }
-    if (inside) candidates.emplace_back((view.project(middle.apply(x)) - target).norm(), x);
-  }
-  std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   // Up: the dominant plane's normal, else the cameras' up.
   const Eigen::Vector3d up = plane ? plane->up : camera_up;
   const auto boxOn = [&](const Eigen::Vector3d& x) {
@@ -230,24 +216,47 @@ eval::BoxOccluder placeBox(const std::vector<Eigen::Vector3d>& points, const Pre
     box.base_centre = x;
     return box;
   };
+  // Candidates: boxes wholly in view, with a margin, in every held-out frame (so that no frame
+  // scores a clipped mask), nearest the target first.
+  const double margin = 0.03 * std::min(view.width, view.height);
+  const auto inView = [&](const eval::BoxOccluder& box) {
+    for (const WorldToCamera& pose : p.held_poses)
+      for (const Eigen::Vector3d& corner : box.corners()) {
+        const Eigen::Vector3d c = pose.apply(corner);
+        if (c.z() <= 0) return false;
+        const Eigen::Vector2d px = view.project(c);
+        if (px.x() < margin || px.y() < margin || px.x() > view.width - margin || px.y() > view.height - margin) return false;
+      }
+    return true;
+  };
+  std::vector<std::pair<double, Eigen::Vector3d>> candidates;
+  const auto onPlane = [&](const Eigen::Vector3d& x) { return plane && std::abs(plane->up.dot(x) - plane->offset) <= plane->tolerance; };
+  for (const Eigen::Vector3d& x : points) {
+    const Eigen::Vector3d c = middle.apply(x);
+    if (c.z() <= 0 || !inView(boxOn(x))) continue;
+    candidates.emplace_back((view.project(c) - target).norm(), x);
+  }
+  std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   // The model must cover what the box hides (else nothing could restore it): checked on the
   // first, middle and last held-out frames.
   std::vector<std::pair<const WorldToCamera*, cv::Mat>> depths;
   for (size_t j : {size_t(0), p.held_poses.size() / 2, p.held_poses.size() - 1})
     depths.emplace_back(&p.held_poses[j], renderMeshDepth(p.model, p.held_poses[j], view));
+  double best_coverage = 0;  // of any candidate, in its worst frame
   const auto covered = [&](const eval::BoxOccluder& box) {
     cv::Mat scratch, mask;
+    double worst = 1;
     for (const auto& [pose, depth] : depths) {
       scratch = cv::Mat::zeros(view.height, view.width, CV_8U);
       eval::renderOccluder(box, *pose, view, scratch, mask);
       const int inside = cv::countNonZero(mask);
-      cv::Mat hole = (depth <= 0) & mask;
-      if (inside == 0 || cv::countNonZero(hole) > 0.03 * inside) return false;
+      const cv::Mat hole = (depth <= 0) & mask;
+      worst = std::min(worst, inside ? 1 - double(cv::countNonZero(hole)) / inside : 0.0);
     }
-    return true;
+    best_coverage = std::max(best_coverage, worst);
+    return worst >= 0.97;
   };
-  // On the plane, clear of other objects, first; then anywhere the model covers (a road the
-  // capture meshed poorly leaves only the facades and parked cars).
+  // On the plane, clear of other objects, first; then anywhere the model covers.
   size_t near_objects = 0;
   for (bool anywhere : {false, true}) {
     if (anywhere && plane) std::fprintf(stderr, "eval: %s: no covered place on the plane; the box stands on any scene point\n", p.name.c_str());
@@ -265,11 +274,72 @@ eval::BoxOccluder placeBox(const std::vector<Eigen::Vector3d>& points, const Pre
     if (!plane) break;
   }
   throw std::runtime_error(p.name + ": no place for the box stays in view and in the model over the held-out frames (" +
-                           std::to_string(candidates.size()) + " candidates, " + std::to_string(near_objects) +
-                           " next to an object off the plane, the others not covered by the model)");
+                           std::to_string(candidates.size()) + " candidates wholly in view, " + std::to_string(near_objects) +
+                           " next to an object off the plane; the best covered " + std::to_string(int(100 * best_coverage)) +
+                           "% of its pixels in its worst frame, 97% needed)");
 }
 
-Prepared prepare(const SequenceSpec& spec, const Loaded& loaded, const Settings& config) {
+// PSNR of `photo` against a render over the object pixels the render covers (the object: grey
+// above the black cloth's 20-35, opened so that bright specks do not count).
+double objectPsnr(const RenderedView& render, const cv::Mat& photo) {
+  cv::Mat grey, object, diff;
+  cv::cvtColor(photo, grey, cv::COLOR_BGR2GRAY);
+  cv::threshold(grey, object, 40, 255, cv::THRESH_BINARY);
+  cv::morphologyEx(object, object, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+  object &= render.coverage;
+  const int n = cv::countNonZero(object);
+  if (n == 0) return 0;
+  cv::absdiff(render.colour, photo, diff);
+  diff.convertTo(diff, CV_32F);
+  diff = diff.mul(diff);
+  diff.setTo(cv::Scalar::all(0), object == 0);
+  const cv::Scalar sum = cv::sum(diff);
+  return 10 * std::log10(255.0 * 255.0 / std::max((sum[0] + sum[1] + sum[2]) / (3.0 * n), 1e-10));
+}
+
+// Middlebury's gantry had two configurations; in the second the cameras are rolled half a turn
+// (the set's README: such images "may appear to be upside-down", the calibration accounting for
+// it). In the shared templeRing the photographs of the second configuration (views 32-47) are
+// turned by 180 degrees against their calibration (docs/datasets.md, docs/rendering.md), and a
+// model built from them holds a mirrored structure: it drew relocalization and tracking 6 degrees
+// off on held-out views next to good keyframes. As the renderer's real-data test does, a model of
+// the first configuration's views (none of the held-out block) is rendered at each view of the
+// second, and the photograph is turned when it fits turned. Changes nothing when they fit as they are.
+void orientSecondConfiguration(const SequenceSpec& spec, Loaded& loaded, const Settings& config) {
+  const auto held = [&](size_t i) { return int64_t(i) >= spec.held_begin && int64_t(i) < spec.held_end; };
+  if (loaded.frames.empty() || !loaded.frames.front().reference) return;
+  const Eigen::Vector3d first_x = loaded.frames.front().reference->rotation.row(0).transpose();
+  const auto second = [&](const Frame& f) { return f.reference && f.reference->rotation.row(0).dot(first_x) < 0; };
+  std::vector<PosedImage> reference;
+  bool any_second = false;
+  for (size_t i = 0; i < loaded.frames.size(); ++i) {
+    const Frame& f = loaded.frames[i];
+    any_second = any_second || second(f);
+    if (f.reference && !second(f) && !held(i)) reference.push_back({f.image, loaded.camera, *f.reference, 0, std::to_string(i)});
+  }
+  if (!any_second || loaded.frames.front().image.channels() != 3) return;
+  const OfflineResult built = buildFromPosedImages(reference, config.capture);
+  if (!built.message.empty()) throw std::runtime_error(spec.name + ": the orientation check's model failed: " + built.message);
+  IbrRenderer renderer;
+  renderer.setModel(built.model);
+  const CameraIntrinsics view = loaded.camera.withoutDistortion();
+  int checked = 0, turned_count = 0;
+  cv::Mat turned;
+  for (Frame& f : loaded.frames) {
+    if (!second(f)) continue;
+    const RenderedView render = renderModelAtPose(renderer, *f.reference, view, RenderSettings{});
+    cv::rotate(f.image, turned, cv::ROTATE_180);
+    ++checked;
+    if (objectPsnr(render, turned) > objectPsnr(render, f.image)) {
+      turned.copyTo(f.image);
+      ++turned_count;
+    }
+  }
+  std::fprintf(stderr, "eval: %s: %d of %d views of the gantry's second configuration fit their calibration turned by 180 deg: turned\n",
+               spec.name.c_str(), turned_count, checked);
+}
+
+Prepared prepare(const SequenceSpec& spec, Loaded& loaded, const Settings& config) {
   Prepared p;
   p.name = spec.name;
   p.camera = loaded.camera;
@@ -278,6 +348,7 @@ Prepared prepare(const SequenceSpec& spec, const Loaded& loaded, const Settings&
   eval::Similarity s;  // reference -> model
   std::vector<Eigen::Vector3d> points;
   if (spec.posed_stills) {
+    orientSecondConfiguration(spec, loaded, config);
     std::vector<PosedImage> views;
     for (int64_t i = 0; i < n; ++i) {
       if (i >= spec.held_begin && i < spec.held_end) continue;
@@ -347,6 +418,25 @@ Prepared prepare(const SequenceSpec& spec, const Loaded& loaded, const Settings&
     p.held.push_back(i);
     p.held_poses.push_back(toModel(*r, s));
   }
+  if (std::getenv("HE_DEBUG")) {
+    std::fprintf(stderr, "debug: %s: %s; %zu keyframes, %zu vertices, %zu triangles\n", p.name.c_str(), p.model_note.c_str(), p.model.keyframes.size(), p.model.vertices.size(), p.model.triangles.size());
+    for (const Keyframe& kf : p.model.keyframes) std::fprintf(stderr, " kf at frame %lld\n", (long long)(kf.timestamp_ns / kFrameIntervalNs));
+    const CameraIntrinsics view = p.camera.withoutDistortion();
+    for (size_t j = 0; j < p.held_poses.size(); j += 5) {
+      cv::Mat d = renderMeshDepth(p.model, p.held_poses[j], view);
+      cv::Mat vis; cv::Mat g = loaded.frames[size_t(p.held[j])].image; if (g.channels() == 1) cv::cvtColor(g, vis, cv::COLOR_GRAY2BGR); else vis = g.clone();
+      vis.setTo(cv::Scalar(0, 0, 255), d > 0);
+      cv::Mat blend; cv::addWeighted(vis, 0.5, g.channels() == 1 ? [&]{cv::Mat b; cv::cvtColor(g, b, cv::COLOR_GRAY2BGR); return b;}() : g, 0.5, 0, blend);
+      for (const auto& v : p.model.vertices) {
+        Eigen::Vector3d c = p.held_poses[j].apply(v.cast<double>());
+        if (c.z() <= 0) continue;
+        Eigen::Vector2d px = view.project(c);
+        cv::circle(blend, cv::Point(int(px.x()), int(px.y())), 2, cv::Scalar(0, 255, 0), -1);
+      }
+      cv::imwrite("/tmp/hE-cov-" + p.name + "-" + std::to_string(p.held[j]) + ".png", blend);
+      std::fprintf(stderr, "debug: held frame %lld: mesh covers %.1f%% of the view\n", (long long)p.held[j], 100.0 * cv::countNonZero(d > 0) / d.total());
+    }
+  }
   p.box = placeBox(points, p, spec.box_width);
   return p;
 }
@@ -404,8 +494,24 @@ struct MethodResult {
   double median_ms = 0;
 };
 
+// Per frame, for --frames: the registration's state and its pose error against the reference
+// (rotation in degrees, camera centre in model units).
+void logFrame(const char* method, const Prepared& p, size_t j, const DiminishFrameResult& f) {
+  const TrackingResult& t = f.tracking;
+  std::fprintf(stderr, "eval: %s: %-16s frame %lld: %-12s%s corners %d tracked %d inliers %d rms %.2f", p.name.c_str(), method,
+               (long long)p.held[j], toString(f.state), f.relocalized ? " relocalized" : "", t.corners, t.tracked, t.inliers,
+               t.rms_px);
+  if (f.pose) {
+    const WorldToCamera& r = p.held_poses[j];
+    std::fprintf(stderr, "; error %.2f deg, %.4g units", rotationAngleBetween(f.pose->rotation, r.rotation) * 180 / M_PI,
+                 (f.pose->cameraCentre() - r.cameraCentre()).norm());
+  }
+  if (!t.ok && t.failure[0]) std::fprintf(stderr, "; failure: %s", t.failure);
+  std::fprintf(stderr, "\n");
+}
+
 MethodResult runPipeline(const Prepared& p, const std::vector<HeldFrame>& held, const DiminishOptions& options,
-                         const RenderSettings& render) {
+                         const RenderSettings& render, const char* method, bool log_frames) {
   DiminishPipeline pipeline(p.model, p.camera, options, render);
   pipeline.setRois({eval::boundingCylinder(p.box, 0.15)});
   eval::RestorationScorer scorer;
@@ -419,6 +525,7 @@ MethodResult runPipeline(const Prepared& p, const std::vector<HeldFrame>& held, 
     frame.source_index = p.held[j];
     frame.sequence = j;
     const DiminishFrameResult f = pipeline.process(frame, output);
+    if (log_frames) logFrame(method, p, j, f);
     if (!f.pose) ++r.lost;
     if (f.diminished) ++r.diminished;
     if (f.relocalized) ++r.relocalizations;
@@ -429,6 +536,169 @@ MethodResult runPipeline(const Prepared& p, const std::vector<HeldFrame>& held, 
   r.median_ms = ms.empty() ? 0 : ms[ms.size() / 2];
   r.score = scorer.result();
   return r;
+}
+
+// HE_DEBUG scratch
+void debugRegistration(const Prepared& p, const std::vector<HeldFrame>& held, const DiminishOptions& options,
+                       const RenderSettings& render) {
+  const CameraIntrinsics view = p.camera.withoutDistortion();
+  IbrRenderer renderer;
+  renderer.setModel(p.model);
+  renderer.setSettings(render);
+  TrackingOptions ro = options.tracking;
+  if (const char* c = std::getenv("HE_CANDS")) ro.retrieval_candidates = std::atoi(c);
+  Relocalizer reloc(ro);
+  reloc.build(p.model);
+  std::fprintf(stderr, "debug: relocalizer keyframes %zu; triangulated %zu mesh-confirmed %zu unconfirmed %zu\n", reloc.keyframeCount(), reloc.buildStats().triangulated, reloc.buildStats().mesh_confirmed, reloc.buildStats().unconfirmed);
+  cv::Mat grey;
+  const auto err = [&](const WorldToCamera& a, const WorldToCamera& b) {
+    return std::make_pair(rotationAngleBetween(a.rotation, b.rotation) * 180 / M_PI, (a.cameraCentre() - b.cameraCentre()).norm());
+  };
+  {
+    eval::RestorationScorer oracle;
+    RoiCompositor comp;
+    comp.setBlurRadius(options.blur_radius);
+    cv::Mat out;
+    for (size_t j = 0; j < held.size(); ++j) {
+      IbrFrame ibr;
+      renderer.prefetch(p.held_poses[j], view);
+      renderer.render(p.held_poses[j], view, ibr);
+      comp.buildMask({eval::boundingCylinder(p.box, 0.15)}, p.held_poses[j], view);
+      cv::Mat live = held[j].occluded_view;
+      if (live.channels() == 1) cv::cvtColor(live, live, cv::COLOR_GRAY2BGR);
+      comp.composite(live, ibr.colour, out);
+      oracle.add(out, held[j].truth, held[j].mask);
+    }
+    std::fprintf(stderr, "debug: IBR at the reference poses (no photometric): masked PSNR %.2f dB\n", oracle.result().psnr_mask);
+  }
+  {
+    IbrFrame ibr;
+    renderer.prefetch(p.held_poses[2], view);
+    renderer.render(p.held_poses[2], view, ibr);
+    for (int f : {1, 2}) {
+      cv::Mat c, d, g, m;
+      cv::resize(ibr.colour, c, {view.width / f, view.height / f}, 0, 0, cv::INTER_AREA);
+      cv::resize(ibr.depth, d, {view.width / f, view.height / f}, 0, 0, cv::INTER_NEAREST);
+      cv::cvtColor(c, g, cv::COLOR_BGRA2GRAY);
+      cv::erode(d > 0, m, cv::Mat(), {-1, -1}, 4);
+      for (double q : {0.01, 0.003, 0.001}) for (int md : {7, 4}) {
+        std::vector<cv::Point2f> pts;
+        cv::goodFeaturesToTrack(g, pts, 300, q, md, m, 3, true);
+        std::fprintf(stderr, "debug: harris at 1/%d quality %.3f min distance %d: %zu corners (mask %d px)\n", f, q, md, pts.size(), cv::countNonZero(m));
+      }
+    }
+  }
+  for (size_t kfi : {size_t(19), size_t(20), size_t(5)}) {
+    if (kfi >= p.model.keyframes.size()) continue;
+    const Keyframe& kf = p.model.keyframes[kfi];
+    IbrFrame ibr;
+    renderer.prefetch(kf.pose, view);
+    renderer.render(kf.pose, view, ibr);
+    cv::Mat ig, kg; cv::cvtColor(ibr.colour, ig, cv::COLOR_BGRA2GRAY);
+    if (kf.image.channels() == 3) cv::cvtColor(kf.image, kg, cv::COLOR_BGR2GRAY); else kg = kf.image;
+    std::vector<cv::Point2f> c, t; std::vector<uchar> st; std::vector<float> er;
+    cv::goodFeaturesToTrack(ig, c, 300, 0.01, 7, ibr.depth > 0, 3, true);
+    cv::calcOpticalFlowPyrLK(ig, kg, c, t, st, er, cv::Size(21, 21), 3);
+    std::vector<double> d; for (size_t i = 0; i < c.size(); ++i) if (st[i]) d.push_back(cv::norm(t[i]-c[i]));
+    std::sort(d.begin(), d.end());
+    std::fprintf(stderr, "debug: keyframe %zu own pose: LK displacement median %.2f p90 %.2f of %zu; mean abs diff %.1f\n", kfi, d[d.size()/2], d[d.size()*9/10], d.size(), cv::mean(cv::abs(ig - kg), ibr.depth > 0)[0]);
+    {
+      TrackingResult r = reloc.relocalize(kg, view, cv::Mat());
+      auto e = err(r.pose, kf.pose);
+      std::fprintf(stderr, "debug: keyframe %zu relocalized on its own image: ok %d kf %d inliers %d rms %.2f err %.2f deg %.4g\n", kfi, r.ok, r.keyframe, r.inliers, r.rms_px, e.first, e.second);
+    }
+    cv::Mat both; cv::Mat ibr_bgr; cv::cvtColor(ibr.colour, ibr_bgr, cv::COLOR_BGRA2BGR); if (kf.image.channels() == 3) cv::hconcat(ibr_bgr, kf.image, both); else both = ibr_bgr;
+    cv::imwrite("/tmp/hE-dbg-kf" + std::to_string(kfi) + ".png", both);
+  }
+  for (size_t j = 0; j < held.size(); ++j) {
+    // vertex consistency: kf19 -> held frame with truth pose
+    if (p.model.keyframes.size() > 19) {
+      const Keyframe& kf = p.model.keyframes[19];
+      cv::Mat kg, lg; if (kf.image.channels() == 3) cv::cvtColor(kf.image, kg, cv::COLOR_BGR2GRAY); else kg = kf.image; if (held[j].truth.channels() == 3) cv::cvtColor(held[j].truth, lg, cv::COLOR_BGR2GRAY); else lg = held[j].truth;
+      cv::Mat kd = renderMeshDepth(p.model, kf.pose, view), ld = renderMeshDepth(p.model, p.held_poses[j], view);
+      std::vector<cv::Point2f> a, b, b0; std::vector<uchar> st; std::vector<float> er;
+      for (const auto& v : p.model.vertices) {
+        Eigen::Vector3d ck = kf.pose.apply(v.cast<double>()), cl = p.held_poses[j].apply(v.cast<double>());
+        if (ck.z() <= 0 || cl.z() <= 0) continue;
+        Eigen::Vector2d pk = view.project(ck), pl = view.project(cl);
+        if (pk.x() < 10 || pk.y() < 10 || pk.x() > view.width - 10 || pk.y() > view.height - 10) continue;
+        if (pl.x() < 10 || pl.y() < 10 || pl.x() > view.width - 10 || pl.y() > view.height - 10) continue;
+        float dk = kd.at<float>(int(pk.y()), int(pk.x())), dl = ld.at<float>(int(pl.y()), int(pl.x()));
+        if (!(dk > 0 && std::abs(dk - ck.z()) < 0.01 * ck.z() && dl > 0 && std::abs(dl - cl.z()) < 0.01 * cl.z())) continue;
+        a.emplace_back(float(pk.x()), float(pk.y())); b.emplace_back(float(pl.x()), float(pl.y()));
+      }
+      b0 = b;
+      cv::calcOpticalFlowPyrLK(kg, lg, a, b, st, er, cv::Size(21, 21), 3, cv::TermCriteria(3, 30, 0.01), cv::OPTFLOW_USE_INITIAL_FLOW);
+      std::vector<double> d; for (size_t i = 0; i < a.size(); ++i) if (st[i]) d.push_back(cv::norm(b[i]-b0[i]));
+      std::sort(d.begin(), d.end());
+      if (!d.empty()) std::fprintf(stderr, "debug: frame %lld: vertices seen by kf19 and it: %zu, LK from kf19 at truth projection moves median %.2f p25 %.2f p75 %.2f\n", (long long)p.held[j], d.size(), d[d.size()/2], d[d.size()/4], d[d.size()*3/4]);
+    }
+    if (held[j].occluded_view.channels() == 3) cv::cvtColor(held[j].occluded_view, grey, cv::COLOR_BGR2GRAY); else grey = held[j].occluded_view;
+    const WorldToCamera& truth = p.held_poses[j];
+    TrackingResult r = reloc.relocalize(grey, view, std::getenv("HE_EXCL") ? held[j].mask : cv::Mat());
+    auto e = err(r.pose, truth);
+    if (r.keyframe >= 0) { auto ek = err(r.pose, p.model.keyframes[size_t(r.keyframe)].pose); std::fprintf(stderr, "debug: reloc estimate vs its keyframe: %.2f deg %.4g\n", ek.first, ek.second); }
+    std::fprintf(stderr, "debug: frame %lld reloc ok %d kf %d corners %d matches %d inliers %d rms %.2f err %.2f deg %.4g; %s; cands", (long long)p.held[j], r.ok, r.keyframe,
+                 r.corners, r.tracked, r.inliers, r.rms_px, e.first, e.second, r.failure);
+    for (int c : reloc.lastCandidates()) {
+      auto ek = err(p.model.keyframes[size_t(c)].pose, truth);
+      std::fprintf(stderr, " %d(%.1f deg)", c, ek.first);
+    }
+    std::fprintf(stderr, "\n");
+    for (int from = int(j); from >= std::max(0, int(j) - 1); --from) {
+      IbrFrame ibr;
+      renderer.prefetch(p.held_poses[size_t(from)], view);
+      renderer.render(p.held_poses[size_t(from)], view, ibr);
+      if (from == int(j)) {
+        cv::Mat both;
+        cv::Mat ibr_bgr;
+        cv::cvtColor(ibr.colour, ibr_bgr, cv::COLOR_BGRA2BGR);
+        if (held[j].truth.channels() == 3) cv::hconcat(ibr_bgr, held[j].truth, both);
+        else { cv::Mat t3; cv::cvtColor(held[j].truth, t3, cv::COLOR_GRAY2BGR); cv::vconcat(ibr_bgr, t3, both); cv::imwrite("/tmp/hE-dbg-" + p.name + "-" + std::to_string(p.held[j]) + ".png", both); }
+        if (held[j].truth.channels() == 3) cv::imwrite("/tmp/hE-dbg-" + p.name + "-" + std::to_string(p.held[j]) + ".png", both);
+      }
+      if (from == int(j)) {
+        // LK displacement from the IBR at the true pose into the live frame, vs distance to the nearest visible vertex.
+        cv::Mat ig; cv::cvtColor(ibr.colour, ig, cv::COLOR_BGRA2GRAY);
+        cv::Mat m = ibr.depth > 0;
+        std::vector<cv::Point2f> c, t; std::vector<uchar> st; std::vector<float> er;
+        cv::goodFeaturesToTrack(ig, c, 300, 0.01, 7, m, 3, true);
+        if (!c.empty()) {
+          cv::calcOpticalFlowPyrLK(ig, grey, c, t, st, er, cv::Size(21, 21), 3);
+          std::vector<cv::Point2f> vis;
+          for (const auto& v : p.model.vertices) {
+            Eigen::Vector3d cc = truth.apply(v.cast<double>());
+            if (cc.z() <= 0) continue;
+            Eigen::Vector2d px = view.project(cc);
+            int x = int(px.x()), y = int(px.y());
+            if (x < 0 || y < 0 || x >= view.width || y >= view.height) continue;
+            float d = ibr.depth.at<float>(y, x);
+            if (d > 0 && std::abs(d - cc.z()) < 0.01 * cc.z()) vis.emplace_back(float(px.x()), float(px.y()));
+          }
+          double bins[4] = {0,0,0,0}; int cnt[4] = {0,0,0,0};
+          for (size_t i = 0; i < c.size(); ++i) {
+            if (!st[i]) continue;
+            double dmin = 1e9;
+            for (const auto& v : vis) dmin = std::min(dmin, double(cv::norm(v - c[i])));
+            int b = dmin < 2 ? 0 : dmin < 5 ? 1 : dmin < 10 ? 2 : 3;
+            bins[b] += cv::norm(t[i] - c[i]) < 2; cnt[b]++;
+          }
+          std::fprintf(stderr, "debug:   visible vertices %zu; fraction LK displacement < 2 px at truth by distance to vertex: <2px %.2f (%d), 2-5 %.2f (%d), 5-10 %.2f (%d), >10 %.2f (%d)\n",
+                       vis.size(), bins[0]/std::max(1,cnt[0]), cnt[0], bins[1]/std::max(1,cnt[1]), cnt[1], bins[2]/std::max(1,cnt[2]), cnt[2], bins[3]/std::max(1,cnt[3]), cnt[3]);
+        }
+      }
+      TrackingOptions to = options.tracking;
+      if (const char* c = std::getenv("HE_COVM")) to.coverage_margin_px = std::atoi(c);
+      if (const char* c = std::getenv("HE_Q")) to.corner_quality = std::atof(c);
+      if (const char* c = std::getenv("HE_PE")) to.max_photometric_error = std::atof(c);
+      SynthesisTracker tracker(to);
+      cv::Mat exclude;
+      TrackingResult t = tracker.track(ibr.colour, ibr.depth, view, p.held_poses[size_t(from)], exclude, grey, view);
+      e = err(t.pose, truth);
+      std::fprintf(stderr, "debug:   track from truth of %lld: ok %d corners %d tracked %d inliers %d rms %.2f err %.2f deg %.4g; %s\n",
+                   (long long)p.held[size_t(from)], t.ok, t.corners, t.tracked, t.inliers, t.rms_px, e.first, e.second, t.failure);
+    }
+  }
 }
 
 MethodResult runInpainting(const std::vector<HeldFrame>& held, eval::InpaintMethod method) {
@@ -450,6 +720,7 @@ struct EvalArgs {
   std::string json_out, images;
   int max_width = 1280;
   bool lighting = true;
+  bool log_frames = false;
 };
 
 void runEval(const EvalArgs& a) {
@@ -463,7 +734,11 @@ void runEval(const EvalArgs& a) {
   const std::vector<std::string> methods{"diminish", "no photometric", "nearest keyframe", "Telea", "Navier-Stokes"};
   json table = json::object();
   std::vector<std::pair<std::string, std::map<std::string, MethodResult>>> columns;
-  for (const SequenceSpec& spec : builtInSequences(data, visp)) {
+  for (SequenceSpec spec : builtInSequences(data, visp)) {
+    if (const char* k = std::getenv("HE_KITTI"); k && spec.name == "kitti07") {
+      long long a, b, c, d; double w;
+      if (std::sscanf(k, "%lld %lld %lld %lld %lf", &a, &b, &c, &d, &w) == 5) { spec.capture_begin = a; spec.capture_end = b; spec.held_begin = c; spec.held_end = d; spec.box_width = w; }
+    }
     if (!a.sequences.empty() && std::find(a.sequences.begin(), a.sequences.end(), spec.name) == a.sequences.end()) continue;
     std::fprintf(stderr, "eval: %s: loading and pre-observing\n", spec.name.c_str());
     Loaded loaded;
@@ -479,18 +754,20 @@ void runEval(const EvalArgs& a) {
     std::fprintf(stderr, "eval: %s: %s; %zu keyframes, %zu vertices; box %.3g x %.3g x %.3g (model units)\n",
                  spec.name.c_str(), prepared.model_note.c_str(), prepared.model.keyframes.size(),
                  prepared.model.vertices.size(), prepared.box.width, prepared.box.depth, prepared.box.height);
+    if (std::getenv("HE_PREPONLY")) continue;
     for (int lit = 0; lit < (a.lighting ? 2 : 1); ++lit) {
       const eval::LightingChange light = lightingFor(prepared);
       const auto held = makeHeldFrames(prepared, loaded, lit ? &light : nullptr);
       std::map<std::string, MethodResult> results;
-      results["diminish"] = runPipeline(prepared, held, options, render);
+      if (std::getenv("HE_DEBUG")) debugRegistration(prepared, held, options, render);
+      results["diminish"] = runPipeline(prepared, held, options, render, "diminish", a.log_frames);
       DiminishOptions plain = options;
       plain.photometric_registration = false;
-      results["no photometric"] = runPipeline(prepared, held, plain, render);
+      results["no photometric"] = runPipeline(prepared, held, plain, render, "no photometric", a.log_frames);
       RenderSettings nearest = render;
       nearest.k = 1;
       //SINGLE_KEYFRAME_PENDING nearest.single_keyframe = true;
-      results["nearest keyframe"] = runPipeline(prepared, held, plain, nearest);
+      results["nearest keyframe"] = runPipeline(prepared, held, plain, nearest, "nearest keyframe", a.log_frames);
       results["Telea"] = runInpainting(held, eval::InpaintMethod::Telea);
       results["Navier-Stokes"] = runInpainting(held, eval::InpaintMethod::NavierStokes);
       const std::string column = spec.name + (lit ? " +light (simulated)" : "");
@@ -584,6 +861,7 @@ void addEvalCommand(CLI::App& app) {
   cmd->add_option("--images", a->images, "Write one side-by-side picture per sequence into this folder");
   cmd->add_option("--max-width", a->max_width, "Downscale frames wider than this (large captures)")->capture_default_str();
   cmd->add_flag("!--no-lighting", a->lighting, "Skip the simulated lighting change");
+  cmd->add_flag("--frames", a->log_frames, "Log each held-out frame's registration (state, failure, pose error) to stderr");
   cmd->callback([a] {
     try {
       runEval(*a);
