@@ -2,13 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <memory>
 #include <utility>
 
-#include <opencv2/core/hal/hal.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/feature_tracking.h"
@@ -374,7 +371,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
       object_.push_back(entry.points[size_t(m[0].trainIdx)]);
       image_.push_back(keypoints_[size_t(m[0].queryIdx)].pt);
-      Guided& pooled = pooled_[size_t(m[0].queryIdx)];  // per live feature, the closest descriptor
+      Pooled& pooled = pooled_[size_t(m[0].queryIdx)];  // per live feature, the closest descriptor
       if (int(m[0].distance) < pooled.distance) pooled = {int(m[0].distance), entry.points[size_t(m[0].trainIdx)]};
     }
     TrackingResult attempt;
@@ -388,7 +385,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     object_.clear();
     image_.clear();
     for (size_t q = 0; q < pooled_.size(); ++q)
-      if (pooled_[q].distance < Guided{}.distance) {
+      if (pooled_[q].distance < Pooled{}.distance) {
         object_.push_back(pooled_[q].point);
         image_.push_back(keypoints_[q].pt);
       }
@@ -399,60 +396,6 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     solver_.solve(object_, image_, k, nullptr, gate, attempt);
     keepBetter(attempt);
   }
-  if (result.inliers < options_.min_guided_inliers) return result;
-
-  // ---- Search by projection: every retrieved keyframe's points projected with the best pose,
-  // each matched to the most similar live feature near its projection, then solved again from
-  // that pose. The ratio test against a whole keyframe throws away most right matches on weak
-  // or repeated texture (dino: 18 inliers of 87 matches at a pose 0.2 deg from the truth); near
-  // a projection there are few look-alikes, and a wrong first pose finds no consistent set. ----
-  const WorldToCamera first = result.pose;
-  const double radius2 = options_.relocalization_search_radius_px * options_.relocalization_search_radius_px;
-  const double fx = k(0, 0), fy = k(1, 1), cx = k(0, 2), cy = k(1, 2);
-  guided_.assign(keypoints_.size(), {});
-  int dbg_proj = 0, dbg_near = 0, dbg_hist[8] = {0};
-  for (size_t c = 0; c < wanted; ++c) {
-    const Entry& entry = entries_[scores_[c].second];
-    for (size_t p = 0; p < entry.points.size(); ++p) {
-      const Eigen::Vector3d x = first.apply(Eigen::Vector3d(entry.points[p].x, entry.points[p].y, entry.points[p].z));
-      if (!(x.z() > 0)) continue;
-      const double u = fx * x.x() / x.z() + cx, v = fy * x.y() / x.z() + cy;
-      int best = -1, best_distance = 256, second = 256;
-      for (size_t q = 0; q < keypoints_.size(); ++q) {
-        const double du = keypoints_[q].pt.x - u, dv = keypoints_[q].pt.y - v;
-        if (du * du + dv * dv > radius2) continue;
-        const int d = cv::hal::normHamming(descriptors_.ptr(int(q)), entry.descriptors.ptr(int(p)), descriptors_.cols);
-        if (d < best_distance) {
-          second = best_distance;
-          best_distance = d;
-          best = int(q);
-        } else if (d < second) {
-          second = d;
-        }
-      }
-      if (std::getenv("HE_DEBUG")) { dbg_proj++; if (best >= 0) { dbg_near++; dbg_hist[std::min(7, best_distance / 32)]++; } }
-      if (best < 0 || best_distance > options_.relocalization_max_hamming ||
-          !(best_distance < options_.orb_ratio * second || second == 256))
-        continue;
-      Guided& g = guided_[size_t(best)];  // one point per live feature: the most similar
-      if (best_distance < g.distance) g = {best_distance, entry.points[p]};
-    }
-  }
-  object_.clear();
-  image_.clear();
-  for (size_t q = 0; q < guided_.size(); ++q)
-    if (guided_[q].distance <= options_.relocalization_max_hamming) {
-      object_.push_back(guided_[q].point);
-      image_.push_back(keypoints_[q].pt);
-    }
-  TrackingResult attempt;
-  attempt.corners = result.corners;
-  attempt.tracked = int(object_.size());
-  attempt.keyframe = result.keyframe;
-  solver_.solve(object_, image_, k, &first, gate, attempt);
-  if (std::getenv("HE_DEBUG")) std::fprintf(stderr, "debug: guided: projected %d, near %d, hamming/32 hist %d %d %d %d %d %d %d %d\n", dbg_proj, dbg_near, dbg_hist[0], dbg_hist[1], dbg_hist[2], dbg_hist[3], dbg_hist[4], dbg_hist[5], dbg_hist[6], dbg_hist[7]);
-  if (std::getenv("HE_DEBUG")) std::fprintf(stderr, "debug: guided: %zu matches, %d inliers rms %.2f ok %d (%s)\n", object_.size(), attempt.inliers, attempt.rms_px, attempt.ok, attempt.failure);
-  keepBetter(attempt);
   return result;
 }
 

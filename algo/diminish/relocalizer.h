@@ -1,9 +1,11 @@
 // Relocalization (paper 4.1): the initial pose in diminish mode, and recovery when tracking by
 // synthesis is lost, by matching the live frame to the T-3DM's view-dependent images. Keyframes
 // are retrieved by the similarity of small blurred thumbnails (whole-image correlation), then
-// ORB features of the live frame are matched to the retrieved keyframes' features, whose 3D
-// positions come from the mesh's depth at the keyframe pose, and the pose is solved with EPnP +
-// RANSAC and refined, behind the same kind of quality gate as tracking.
+// ORB features of the live frame (spread over the image) are matched to the retrieved keyframes'
+// features, whose 3D positions are where neighbouring keyframes agree (triangulated, or the
+// mesh's depth when a neighbour confirms it), and the pose is solved with EPnP + RANSAC per
+// keyframe and on all their matches together, refined, behind the same kind of quality gate as
+// tracking.
 #pragma once
 
 #include <cstddef>
@@ -24,9 +26,12 @@ class Relocalizer {
   explicit Relocalizer(const TrackingOptions& options);
 
   // Load time: per keyframe (its image undistorted when its intrinsics have distortion), ORB
-  // features with 3D positions from renderMeshDepth at the keyframe pose, and a thumbnail for
-  // retrieval. Keyframes without an image, or with fewer features on the mesh than a
-  // relocalization needs, are left out (keyframeCount() says how many remain).
+  // features on the mesh's coverage, matched in its relocalization_neighbours nearest keyframes
+  // (known poses, epipolar check): a feature is triangulated where at least two neighbours agree
+  // on one point at a usable angle, else placed at the mesh depth (renderMeshDepth at the keyframe
+  // pose) when a neighbour's match agrees with it, else left out; and a thumbnail for retrieval.
+  // Keyframes without an image, or with fewer placed features than a relocalization needs, are
+  // left out (keyframeCount() says how many remain).
   void build(const TexturedModel& model);
   size_t keyframeCount() const { return entries_.size(); }
   // How build() placed the keyframes' features in 3D.
@@ -39,7 +44,8 @@ class Relocalizer {
 
   // Initial pose / recovery after loss: retrieves the retrieval_candidates keyframes whose
   // thumbnails correlate best with the live frame's, matches ORB to their 3D points, PnP +
-  // RANSAC, refines; ok when the gate passes. `live_grey` is the undistorted CV_8UC1 frame seen
+  // RANSAC per candidate and on the candidates' matches pooled, refines; the best attempt, ok
+  // when the gate passes. `live_grey` is the undistorted CV_8UC1 frame seen
   // through the pinhole `live_view`; `exclude` (CV_8U, live size, non-zero = the ROI; may be
   // empty) masks out features (dilated by roi_margin_px) and thumbnail pixels. `keyframe` is the
   // index in the model's keyframes of the one that matched.
@@ -47,6 +53,8 @@ class Relocalizer {
 
   // The model keyframe indices the last relocalize() tried, best thumbnail first.
   const std::vector<int>& lastCandidates() const { return candidates_; }
+  // The live frame's ORB features of the last relocalize().
+  const std::vector<cv::KeyPoint>& lastFeatures() const { return keypoints_; }
 
  private:
   struct Entry {
@@ -79,12 +87,11 @@ class Relocalizer {
   std::vector<cv::Point2f> image_;
   std::vector<std::pair<double, size_t>> scores_;
   std::vector<int> candidates_;
-  struct Guided {
+  struct Pooled {
     int distance = 1 << 30;  // Hamming distance of the match; none yet
     cv::Point3f point;
   };
-  std::vector<Guided> guided_;  // per live feature: the point search by projection gave it
-  std::vector<Guided> pooled_;  // per live feature: its ratio-test match among all the candidates
+  std::vector<Pooled> pooled_;  // per live feature: its closest ratio-test match among all the candidates
 };
 
 }  // namespace diminish

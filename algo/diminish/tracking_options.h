@@ -17,7 +17,13 @@ struct TrackingOptions {
                                   // straddles a depth edge: its 3D position is ambiguous, left out
   int lk_window = 21;
   int lk_levels = 3;
-  double max_photometric_error = 30;    // LK mean absolute patch difference (grey levels)
+  // LK mean absolute patch difference (grey levels) a track may have; 255: no bound. The live
+  // frame may be lit differently from the capture (why section 5 exists), and the IBR of a sparse
+  // model ghosts: capture's bound of 30 kept 12-24 of ~73 corners on templeRing under the
+  // simulated light change and lost every frame; a gain-blind bound (normalised correlation of
+  // the patches >= 0.8 / 0.6) still lost 2-3 / 0-1 of 5. The forward-backward check and RANSAC
+  // reject the wrong tracks (cube: the same within 0.05 dB without any bound).
+  double max_photometric_error = 255;
   double max_forward_backward_px = 1.0; // forward-then-backward disagreement
   bool constant_velocity = true;  // predict the pose (and LK's start) from the last frame-to-frame motion
 
@@ -48,10 +54,6 @@ struct TrackingOptions {
   double relocalization_neighbour_max_deg = 45;  // ... among those whose optical axes are this close
   double relocalization_min_angle_deg = 2;       // triangulated when the rays meet at least this wide
   double relocalization_max_point_error_px = 1.5;  // epipolar distance and reprojection error allowed
-  // Search by projection from the best first pose (relocalizer.cpp): tried when it has this many inliers,
-  int min_guided_inliers = 10;
-  double relocalization_search_radius_px = 15;  // live features this close to a point's projection
-  int relocalization_max_hamming = 128;         // ... and at most this far in ORB descriptor bits (of 256)
 };
 
 struct TrackingResult {

@@ -21,17 +21,16 @@
 #include <iostream>
 #include <map>
 #include <optional>
-#include <cstdlib>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 
 #include "camera/datasets/readers.h"
 #include "camera/replay/open_replay_source.h"
 #include "capture/offline_build.h"
 #include "diminish/build_config.h"
+#include "diminish/compositor.h"
 #include "diminish/commands.h"
 #include "diminish/mesh_depth.h"
 #include "diminish/run_support.h"
@@ -57,7 +56,7 @@ struct SequenceSpec {
   fs::path points;               // COLMAP points3D.txt (where to stand the box); empty: model vertices
   bool posed_stills = false;     // offline build from the ground-truth poses
   int64_t capture_begin = 0, capture_end = 0;  // [begin, end) pre-observed (video)
-  int64_t held_begin = 0, held_end = 0;        // [begin, end) held out
+  int64_t held_begin = 0, held_end = 0;        // [begin, end) held out: wholly before or after the capture
   double box_width = 0.2;        // of the image width, at the middle held-out frame
 };
 
@@ -67,9 +66,15 @@ std::vector<SequenceSpec> builtInSequences(const fs::path& data, const fs::path&
   s.push_back({"cube", (visp / "cube").string(), data / "visp-cube-moving/intrinsics.txt",
                data / "visp-cube-moving/colmap/reference-poses.txt", data / "visp-cube-moving/colmap/points3D.txt", false, 0,
                56, 56, 80, 0.18});
-  // KITTI-07: driving forward; the held-out block follows the capture.
+  // KITTI-07: driving forward down a straight street (frames 45-115). The held-out block comes
+  // before the capture: a capture that precedes it saw what lies ahead of the held-out views only
+  // from farther away, near the focus of expansion where nothing triangulates, and its mesh
+  // covered no box position there (best 13% of the box's pixels after capturing 0-99, holding out
+  // 100-111). Capturing 60-159 after holding out 48-59 drives up to what the held-out views see
+  // ahead. The box is 0.06 of the 1226-pixel width, about a fifth of the image height as on the
+  // other sequences (0.12 would be half the height; the model covers no place for it either way).
   s.push_back({"kitti07", (data / "kitti07/image_0").string(), "", data / "kitti07/colmap/reference-poses.txt",
-               data / "kitti07/colmap/points3D.txt", false, 0, 100, 100, 112, 0.12});
+               data / "kitti07/colmap/points3D.txt", false, 60, 160, 48, 60, 0.06});
   // Middlebury stills: a contiguous arc of the ring is held out, the rest built offline.
   s.push_back({"templeRing", "middlebury:" + (data / "templeRing").string(), "", "", "", true, 0, 0, 20, 25, 0.18});
   s.push_back({"dino", "middlebury:" + (data / "dino").string(), "", "", "", true, 0, 0, 20, 25, 0.18});
@@ -344,7 +349,13 @@ Prepared prepare(const SequenceSpec& spec, Loaded& loaded, const Settings& confi
   p.name = spec.name;
   p.camera = loaded.camera;
   const int64_t n = int64_t(loaded.frames.size());
-  if (spec.held_end > n || spec.held_begin >= spec.held_end) throw std::runtime_error(spec.name + ": held-out block out of range");
+  if (spec.held_end > n || spec.held_begin < 0 || spec.held_begin >= spec.held_end)
+    throw std::runtime_error(spec.name + ": held-out block out of range");
+  // Contiguous and wholly before or after the pre-observed frames: interleaved with them, a
+  // neighbouring keyframe could simply be copied.
+  if (!spec.posed_stills && (spec.capture_begin < 0 || spec.capture_end > n || spec.capture_begin >= spec.capture_end ||
+                             (spec.held_begin < spec.capture_end && spec.capture_begin < spec.held_end)))
+    throw std::runtime_error(spec.name + ": the capture range is out of range or overlaps the held-out block");
   eval::Similarity s;  // reference -> model
   std::vector<Eigen::Vector3d> points;
   if (spec.posed_stills) {
@@ -417,25 +428,6 @@ Prepared prepare(const SequenceSpec& spec, Loaded& loaded, const Settings& confi
     if (!r) throw std::runtime_error(spec.name + ": held-out frame " + std::to_string(i) + " has no reference pose");
     p.held.push_back(i);
     p.held_poses.push_back(toModel(*r, s));
-  }
-  if (std::getenv("HE_DEBUG")) {
-    std::fprintf(stderr, "debug: %s: %s; %zu keyframes, %zu vertices, %zu triangles\n", p.name.c_str(), p.model_note.c_str(), p.model.keyframes.size(), p.model.vertices.size(), p.model.triangles.size());
-    for (const Keyframe& kf : p.model.keyframes) std::fprintf(stderr, " kf at frame %lld\n", (long long)(kf.timestamp_ns / kFrameIntervalNs));
-    const CameraIntrinsics view = p.camera.withoutDistortion();
-    for (size_t j = 0; j < p.held_poses.size(); j += 5) {
-      cv::Mat d = renderMeshDepth(p.model, p.held_poses[j], view);
-      cv::Mat vis; cv::Mat g = loaded.frames[size_t(p.held[j])].image; if (g.channels() == 1) cv::cvtColor(g, vis, cv::COLOR_GRAY2BGR); else vis = g.clone();
-      vis.setTo(cv::Scalar(0, 0, 255), d > 0);
-      cv::Mat blend; cv::addWeighted(vis, 0.5, g.channels() == 1 ? [&]{cv::Mat b; cv::cvtColor(g, b, cv::COLOR_GRAY2BGR); return b;}() : g, 0.5, 0, blend);
-      for (const auto& v : p.model.vertices) {
-        Eigen::Vector3d c = p.held_poses[j].apply(v.cast<double>());
-        if (c.z() <= 0) continue;
-        Eigen::Vector2d px = view.project(c);
-        cv::circle(blend, cv::Point(int(px.x()), int(px.y())), 2, cv::Scalar(0, 255, 0), -1);
-      }
-      cv::imwrite("/tmp/hE-cov-" + p.name + "-" + std::to_string(p.held[j]) + ".png", blend);
-      std::fprintf(stderr, "debug: held frame %lld: mesh covers %.1f%% of the view\n", (long long)p.held[j], 100.0 * cv::countNonZero(d > 0) / d.total());
-    }
   }
   p.box = placeBox(points, p, spec.box_width);
   return p;
@@ -538,167 +530,33 @@ MethodResult runPipeline(const Prepared& p, const std::vector<HeldFrame>& held, 
   return r;
 }
 
-// HE_DEBUG scratch
-void debugRegistration(const Prepared& p, const std::vector<HeldFrame>& held, const DiminishOptions& options,
-                       const RenderSettings& render) {
+// Posed stills build their model in the reference frame itself, so the IBR drawn at the
+// reference poses is what registration without error would paste (drawn at full size, without
+// colour correction): it separates what the rendering costs from what the registration costs.
+// Not for video, whose reference poses reach the model through a fitted similarity.
+double ibrAtReferencePoses(const Prepared& p, const std::vector<HeldFrame>& held, const DiminishOptions& options,
+                           const RenderSettings& render) {
   const CameraIntrinsics view = p.camera.withoutDistortion();
   IbrRenderer renderer;
   renderer.setModel(p.model);
   renderer.setSettings(render);
-  TrackingOptions ro = options.tracking;
-  if (const char* c = std::getenv("HE_CANDS")) ro.retrieval_candidates = std::atoi(c);
-  Relocalizer reloc(ro);
-  reloc.build(p.model);
-  std::fprintf(stderr, "debug: relocalizer keyframes %zu; triangulated %zu mesh-confirmed %zu unconfirmed %zu\n", reloc.keyframeCount(), reloc.buildStats().triangulated, reloc.buildStats().mesh_confirmed, reloc.buildStats().unconfirmed);
-  cv::Mat grey;
-  const auto err = [&](const WorldToCamera& a, const WorldToCamera& b) {
-    return std::make_pair(rotationAngleBetween(a.rotation, b.rotation) * 180 / M_PI, (a.cameraCentre() - b.cameraCentre()).norm());
-  };
-  {
-    eval::RestorationScorer oracle;
-    RoiCompositor comp;
-    comp.setBlurRadius(options.blur_radius);
-    cv::Mat out;
-    for (size_t j = 0; j < held.size(); ++j) {
-      IbrFrame ibr;
-      renderer.prefetch(p.held_poses[j], view);
-      renderer.render(p.held_poses[j], view, ibr);
-      comp.buildMask({eval::boundingCylinder(p.box, 0.15)}, p.held_poses[j], view);
-      cv::Mat live = held[j].occluded_view;
-      if (live.channels() == 1) cv::cvtColor(live, live, cv::COLOR_GRAY2BGR);
-      comp.composite(live, ibr.colour, out);
-      oracle.add(out, held[j].truth, held[j].mask);
-    }
-    std::fprintf(stderr, "debug: IBR at the reference poses (no photometric): masked PSNR %.2f dB\n", oracle.result().psnr_mask);
-  }
-  {
-    IbrFrame ibr;
-    renderer.prefetch(p.held_poses[2], view);
-    renderer.render(p.held_poses[2], view, ibr);
-    for (int f : {1, 2}) {
-      cv::Mat c, d, g, m;
-      cv::resize(ibr.colour, c, {view.width / f, view.height / f}, 0, 0, cv::INTER_AREA);
-      cv::resize(ibr.depth, d, {view.width / f, view.height / f}, 0, 0, cv::INTER_NEAREST);
-      cv::cvtColor(c, g, cv::COLOR_BGRA2GRAY);
-      cv::erode(d > 0, m, cv::Mat(), {-1, -1}, 4);
-      for (double q : {0.01, 0.003, 0.001}) for (int md : {7, 4}) {
-        std::vector<cv::Point2f> pts;
-        cv::goodFeaturesToTrack(g, pts, 300, q, md, m, 3, true);
-        std::fprintf(stderr, "debug: harris at 1/%d quality %.3f min distance %d: %zu corners (mask %d px)\n", f, q, md, pts.size(), cv::countNonZero(m));
-      }
-    }
-  }
-  for (size_t kfi : {size_t(19), size_t(20), size_t(5)}) {
-    if (kfi >= p.model.keyframes.size()) continue;
-    const Keyframe& kf = p.model.keyframes[kfi];
-    IbrFrame ibr;
-    renderer.prefetch(kf.pose, view);
-    renderer.render(kf.pose, view, ibr);
-    cv::Mat ig, kg; cv::cvtColor(ibr.colour, ig, cv::COLOR_BGRA2GRAY);
-    if (kf.image.channels() == 3) cv::cvtColor(kf.image, kg, cv::COLOR_BGR2GRAY); else kg = kf.image;
-    std::vector<cv::Point2f> c, t; std::vector<uchar> st; std::vector<float> er;
-    cv::goodFeaturesToTrack(ig, c, 300, 0.01, 7, ibr.depth > 0, 3, true);
-    cv::calcOpticalFlowPyrLK(ig, kg, c, t, st, er, cv::Size(21, 21), 3);
-    std::vector<double> d; for (size_t i = 0; i < c.size(); ++i) if (st[i]) d.push_back(cv::norm(t[i]-c[i]));
-    std::sort(d.begin(), d.end());
-    std::fprintf(stderr, "debug: keyframe %zu own pose: LK displacement median %.2f p90 %.2f of %zu; mean abs diff %.1f\n", kfi, d[d.size()/2], d[d.size()*9/10], d.size(), cv::mean(cv::abs(ig - kg), ibr.depth > 0)[0]);
-    {
-      TrackingResult r = reloc.relocalize(kg, view, cv::Mat());
-      auto e = err(r.pose, kf.pose);
-      std::fprintf(stderr, "debug: keyframe %zu relocalized on its own image: ok %d kf %d inliers %d rms %.2f err %.2f deg %.4g\n", kfi, r.ok, r.keyframe, r.inliers, r.rms_px, e.first, e.second);
-    }
-    cv::Mat both; cv::Mat ibr_bgr; cv::cvtColor(ibr.colour, ibr_bgr, cv::COLOR_BGRA2BGR); if (kf.image.channels() == 3) cv::hconcat(ibr_bgr, kf.image, both); else both = ibr_bgr;
-    cv::imwrite("/tmp/hE-dbg-kf" + std::to_string(kfi) + ".png", both);
-  }
+  RoiCompositor compositor;
+  compositor.setBlurRadius(options.blur_radius);
+  eval::RestorationScorer scorer;
+  IbrFrame ibr;
+  cv::Mat live, output;
   for (size_t j = 0; j < held.size(); ++j) {
-    // vertex consistency: kf19 -> held frame with truth pose
-    if (p.model.keyframes.size() > 19) {
-      const Keyframe& kf = p.model.keyframes[19];
-      cv::Mat kg, lg; if (kf.image.channels() == 3) cv::cvtColor(kf.image, kg, cv::COLOR_BGR2GRAY); else kg = kf.image; if (held[j].truth.channels() == 3) cv::cvtColor(held[j].truth, lg, cv::COLOR_BGR2GRAY); else lg = held[j].truth;
-      cv::Mat kd = renderMeshDepth(p.model, kf.pose, view), ld = renderMeshDepth(p.model, p.held_poses[j], view);
-      std::vector<cv::Point2f> a, b, b0; std::vector<uchar> st; std::vector<float> er;
-      for (const auto& v : p.model.vertices) {
-        Eigen::Vector3d ck = kf.pose.apply(v.cast<double>()), cl = p.held_poses[j].apply(v.cast<double>());
-        if (ck.z() <= 0 || cl.z() <= 0) continue;
-        Eigen::Vector2d pk = view.project(ck), pl = view.project(cl);
-        if (pk.x() < 10 || pk.y() < 10 || pk.x() > view.width - 10 || pk.y() > view.height - 10) continue;
-        if (pl.x() < 10 || pl.y() < 10 || pl.x() > view.width - 10 || pl.y() > view.height - 10) continue;
-        float dk = kd.at<float>(int(pk.y()), int(pk.x())), dl = ld.at<float>(int(pl.y()), int(pl.x()));
-        if (!(dk > 0 && std::abs(dk - ck.z()) < 0.01 * ck.z() && dl > 0 && std::abs(dl - cl.z()) < 0.01 * cl.z())) continue;
-        a.emplace_back(float(pk.x()), float(pk.y())); b.emplace_back(float(pl.x()), float(pl.y()));
-      }
-      b0 = b;
-      cv::calcOpticalFlowPyrLK(kg, lg, a, b, st, er, cv::Size(21, 21), 3, cv::TermCriteria(3, 30, 0.01), cv::OPTFLOW_USE_INITIAL_FLOW);
-      std::vector<double> d; for (size_t i = 0; i < a.size(); ++i) if (st[i]) d.push_back(cv::norm(b[i]-b0[i]));
-      std::sort(d.begin(), d.end());
-      if (!d.empty()) std::fprintf(stderr, "debug: frame %lld: vertices seen by kf19 and it: %zu, LK from kf19 at truth projection moves median %.2f p25 %.2f p75 %.2f\n", (long long)p.held[j], d.size(), d[d.size()/2], d[d.size()/4], d[d.size()*3/4]);
-    }
-    if (held[j].occluded_view.channels() == 3) cv::cvtColor(held[j].occluded_view, grey, cv::COLOR_BGR2GRAY); else grey = held[j].occluded_view;
-    const WorldToCamera& truth = p.held_poses[j];
-    TrackingResult r = reloc.relocalize(grey, view, std::getenv("HE_EXCL") ? held[j].mask : cv::Mat());
-    auto e = err(r.pose, truth);
-    if (r.keyframe >= 0) { auto ek = err(r.pose, p.model.keyframes[size_t(r.keyframe)].pose); std::fprintf(stderr, "debug: reloc estimate vs its keyframe: %.2f deg %.4g\n", ek.first, ek.second); }
-    std::fprintf(stderr, "debug: frame %lld reloc ok %d kf %d corners %d matches %d inliers %d rms %.2f err %.2f deg %.4g; %s; cands", (long long)p.held[j], r.ok, r.keyframe,
-                 r.corners, r.tracked, r.inliers, r.rms_px, e.first, e.second, r.failure);
-    for (int c : reloc.lastCandidates()) {
-      auto ek = err(p.model.keyframes[size_t(c)].pose, truth);
-      std::fprintf(stderr, " %d(%.1f deg)", c, ek.first);
-    }
-    std::fprintf(stderr, "\n");
-    for (int from = int(j); from >= std::max(0, int(j) - 1); --from) {
-      IbrFrame ibr;
-      renderer.prefetch(p.held_poses[size_t(from)], view);
-      renderer.render(p.held_poses[size_t(from)], view, ibr);
-      if (from == int(j)) {
-        cv::Mat both;
-        cv::Mat ibr_bgr;
-        cv::cvtColor(ibr.colour, ibr_bgr, cv::COLOR_BGRA2BGR);
-        if (held[j].truth.channels() == 3) cv::hconcat(ibr_bgr, held[j].truth, both);
-        else { cv::Mat t3; cv::cvtColor(held[j].truth, t3, cv::COLOR_GRAY2BGR); cv::vconcat(ibr_bgr, t3, both); cv::imwrite("/tmp/hE-dbg-" + p.name + "-" + std::to_string(p.held[j]) + ".png", both); }
-        if (held[j].truth.channels() == 3) cv::imwrite("/tmp/hE-dbg-" + p.name + "-" + std::to_string(p.held[j]) + ".png", both);
-      }
-      if (from == int(j)) {
-        // LK displacement from the IBR at the true pose into the live frame, vs distance to the nearest visible vertex.
-        cv::Mat ig; cv::cvtColor(ibr.colour, ig, cv::COLOR_BGRA2GRAY);
-        cv::Mat m = ibr.depth > 0;
-        std::vector<cv::Point2f> c, t; std::vector<uchar> st; std::vector<float> er;
-        cv::goodFeaturesToTrack(ig, c, 300, 0.01, 7, m, 3, true);
-        if (!c.empty()) {
-          cv::calcOpticalFlowPyrLK(ig, grey, c, t, st, er, cv::Size(21, 21), 3);
-          std::vector<cv::Point2f> vis;
-          for (const auto& v : p.model.vertices) {
-            Eigen::Vector3d cc = truth.apply(v.cast<double>());
-            if (cc.z() <= 0) continue;
-            Eigen::Vector2d px = view.project(cc);
-            int x = int(px.x()), y = int(px.y());
-            if (x < 0 || y < 0 || x >= view.width || y >= view.height) continue;
-            float d = ibr.depth.at<float>(y, x);
-            if (d > 0 && std::abs(d - cc.z()) < 0.01 * cc.z()) vis.emplace_back(float(px.x()), float(px.y()));
-          }
-          double bins[4] = {0,0,0,0}; int cnt[4] = {0,0,0,0};
-          for (size_t i = 0; i < c.size(); ++i) {
-            if (!st[i]) continue;
-            double dmin = 1e9;
-            for (const auto& v : vis) dmin = std::min(dmin, double(cv::norm(v - c[i])));
-            int b = dmin < 2 ? 0 : dmin < 5 ? 1 : dmin < 10 ? 2 : 3;
-            bins[b] += cv::norm(t[i] - c[i]) < 2; cnt[b]++;
-          }
-          std::fprintf(stderr, "debug:   visible vertices %zu; fraction LK displacement < 2 px at truth by distance to vertex: <2px %.2f (%d), 2-5 %.2f (%d), 5-10 %.2f (%d), >10 %.2f (%d)\n",
-                       vis.size(), bins[0]/std::max(1,cnt[0]), cnt[0], bins[1]/std::max(1,cnt[1]), cnt[1], bins[2]/std::max(1,cnt[2]), cnt[2], bins[3]/std::max(1,cnt[3]), cnt[3]);
-        }
-      }
-      TrackingOptions to = options.tracking;
-      if (const char* c = std::getenv("HE_COVM")) to.coverage_margin_px = std::atoi(c);
-      if (const char* c = std::getenv("HE_Q")) to.corner_quality = std::atof(c);
-      if (const char* c = std::getenv("HE_PE")) to.max_photometric_error = std::atof(c);
-      SynthesisTracker tracker(to);
-      cv::Mat exclude;
-      TrackingResult t = tracker.track(ibr.colour, ibr.depth, view, p.held_poses[size_t(from)], exclude, grey, view);
-      e = err(t.pose, truth);
-      std::fprintf(stderr, "debug:   track from truth of %lld: ok %d corners %d tracked %d inliers %d rms %.2f err %.2f deg %.4g; %s\n",
-                   (long long)p.held[size_t(from)], t.ok, t.corners, t.tracked, t.inliers, t.rms_px, e.first, e.second, t.failure);
-    }
+    renderer.prefetch(p.held_poses[j], view);
+    renderer.render(p.held_poses[j], view, ibr);
+    compositor.buildMask({eval::boundingCylinder(p.box, 0.15)}, p.held_poses[j], view);
+    if (held[j].occluded_view.channels() == 1)
+      cv::cvtColor(held[j].occluded_view, live, cv::COLOR_GRAY2BGR);
+    else
+      held[j].occluded_view.copyTo(live);
+    compositor.composite(live, ibr.colour, output);
+    scorer.add(output, held[j].truth, held[j].mask);
   }
+  return scorer.result().psnr_mask;
 }
 
 MethodResult runInpainting(const std::vector<HeldFrame>& held, eval::InpaintMethod method) {
@@ -734,11 +592,9 @@ void runEval(const EvalArgs& a) {
   const std::vector<std::string> methods{"diminish", "no photometric", "nearest keyframe", "Telea", "Navier-Stokes"};
   json table = json::object();
   std::vector<std::pair<std::string, std::map<std::string, MethodResult>>> columns;
-  for (SequenceSpec spec : builtInSequences(data, visp)) {
-    if (const char* k = std::getenv("HE_KITTI"); k && spec.name == "kitti07") {
-      long long a, b, c, d; double w;
-      if (std::sscanf(k, "%lld %lld %lld %lld %lf", &a, &b, &c, &d, &w) == 5) { spec.capture_begin = a; spec.capture_end = b; spec.held_begin = c; spec.held_end = d; spec.box_width = w; }
-    }
+  std::map<std::string, double> at_reference;  // column -> the IBR at the reference poses (posed stills)
+  std::vector<std::pair<std::string, std::string>> skipped;
+  for (const SequenceSpec& spec : builtInSequences(data, visp)) {
     if (!a.sequences.empty() && std::find(a.sequences.begin(), a.sequences.end(), spec.name) == a.sequences.end()) continue;
     std::fprintf(stderr, "eval: %s: loading and pre-observing\n", spec.name.c_str());
     Loaded loaded;
@@ -749,24 +605,22 @@ void runEval(const EvalArgs& a) {
     } catch (const std::exception& e) {
       std::fprintf(stderr, "eval: %s skipped: %s\n", spec.name.c_str(), e.what());
       table[spec.name] = {{"skipped", e.what()}};
+      skipped.emplace_back(spec.name, e.what());
       continue;
     }
     std::fprintf(stderr, "eval: %s: %s; %zu keyframes, %zu vertices; box %.3g x %.3g x %.3g (model units)\n",
                  spec.name.c_str(), prepared.model_note.c_str(), prepared.model.keyframes.size(),
                  prepared.model.vertices.size(), prepared.box.width, prepared.box.depth, prepared.box.height);
-    if (std::getenv("HE_PREPONLY")) continue;
     for (int lit = 0; lit < (a.lighting ? 2 : 1); ++lit) {
       const eval::LightingChange light = lightingFor(prepared);
       const auto held = makeHeldFrames(prepared, loaded, lit ? &light : nullptr);
       std::map<std::string, MethodResult> results;
-      if (std::getenv("HE_DEBUG")) debugRegistration(prepared, held, options, render);
       results["diminish"] = runPipeline(prepared, held, options, render, "diminish", a.log_frames);
       DiminishOptions plain = options;
       plain.photometric_registration = false;
       results["no photometric"] = runPipeline(prepared, held, plain, render, "no photometric", a.log_frames);
       RenderSettings nearest = render;
       nearest.k = 1;
-      //SINGLE_KEYFRAME_PENDING nearest.single_keyframe = true;
       results["nearest keyframe"] = runPipeline(prepared, held, plain, nearest, "nearest keyframe", a.log_frames);
       results["Telea"] = runInpainting(held, eval::InpaintMethod::Telea);
       results["Navier-Stokes"] = runInpainting(held, eval::InpaintMethod::NavierStokes);
@@ -775,6 +629,10 @@ void runEval(const EvalArgs& a) {
       entry["frames"] = held.size();
       entry["held_out"] = {spec.held_begin, spec.held_end};
       entry["model"] = prepared.model_note;
+      if (spec.posed_stills && !lit) {
+        at_reference[column] = ibrAtReferencePoses(prepared, held, options, render);
+        entry["ibr_at_reference_poses_psnr_mask_db"] = at_reference[column];
+      }
       for (const auto& [m, r] : results) {
         entry["methods"][m] = {{"psnr_mask_db", r.score.psnr_mask}, {"ssim_mask", r.score.ssim_mask},
                                {"psnr_box_db", r.score.psnr_box},   {"ssim_box", r.score.ssim_box},
@@ -841,9 +699,13 @@ void runEval(const EvalArgs& a) {
       std::printf(", photometric gain %+.2f dB", gain);
       met = met && gain >= 3;
     }
-    std::printf(", lost %zu: %s\n", r.at("diminish").lost, met ? "met" : "MISSED");
+    std::printf(", lost %zu: %s", r.at("diminish").lost, met ? "met" : "MISSED");
+    if (const auto it = at_reference.find(column); it != at_reference.end())
+      std::printf(" (the IBR drawn at the reference poses: %.2f dB)", it->second);
+    std::printf("\n");
     all_met = all_met && met;
   }
+  for (const auto& [name, why] : skipped) std::printf("%s: skipped: %s\n", name.c_str(), why.c_str());
   if (!a.json_out.empty()) {
     std::ofstream(a.json_out) << table.dump(2) << "\n";
     std::printf("\nwrote %s\n", a.json_out.c_str());

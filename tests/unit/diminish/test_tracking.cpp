@@ -366,6 +366,98 @@ TEST(SynthesisTracker, PredictsFromTheMotionBetweenTrackedFramesOnly) {
   EXPECT_EQ(tracker.lastPrediction().rotation, external.rotation);
 }
 
+// ---- Relocalization on the synthetic scene (no GL: the keyframes' depth is the CPU z-buffer) ----
+
+namespace {
+
+// Keyframes of the bumpy surface (0.3 high, 2.6 away) on an arc, 8 degrees apart, under a
+// coarse mesh: a flat square where the surface has its bumps, as a sparse mesh bridges the gaps
+// between a temple's columns. Images show the true surface.
+struct CoarseMeshScene {
+  synthetic::Scene scene;
+  CameraIntrinsics view;
+  TexturedModel coarse;
+  cv::Mat render(const WorldToCamera& pose) const {
+    cv::Mat unused;
+    return synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour, pose, view, {1, 1, 1}, &unused);
+  }
+};
+
+CoarseMeshScene coarseMeshScene() {
+  CoarseMeshScene c;
+  synthetic::HeightFieldOptions o;
+  o.amplitude = 0.3f;
+  o.render_images = false;
+  c.scene = synthetic::makeHeightField(o);
+  c.scene.colour = blotches;
+  c.view = synthetic::heightFieldIntrinsics(o);
+  c.coarse.vertices = {{-1, -1, 0}, {1, -1, 0}, {1, 1, 0}, {-1, 1, 0}};
+  c.coarse.triangles = {{0, 1, 2}, {0, 2, 3}};
+  for (int k = 0; k < 8; ++k) {
+    Keyframe kf;
+    kf.id = k;
+    kf.intrinsics = c.view;
+    kf.pose = synthetic::capPose(2.6, 25, 8.0 * k);
+    kf.image = c.render(kf.pose);
+    c.coarse.keyframes.push_back(kf);
+  }
+  return c;
+}
+
+}  // namespace
+
+TEST(Relocalizer, PlacesKeyframeFeaturesWhereTheKeyframesAgreeNotOnACoarseMesh) {
+  // Features lifted through the coarse mesh's depth are off the surface in a consistent way, and
+  // so many of them pull a PnP pose towards the keyframe they came from (templeRing: 6.4 deg off
+  // for a view 7.7 deg from its keyframe). Placed where neighbouring keyframes agree, they are not.
+  const CoarseMeshScene c = coarseMeshScene();
+  Relocalizer relocalizer{TrackingOptions{}};
+  relocalizer.build(c.coarse);
+  const Relocalizer::BuildStats& stats = relocalizer.buildStats();
+  std::printf("coarse mesh: %zu keyframes; features triangulated %zu, at a confirmed mesh depth %zu, left out %zu\n",
+              relocalizer.keyframeCount(), stats.triangulated, stats.mesh_confirmed, stats.unconfirmed);
+  EXPECT_EQ(relocalizer.keyframeCount(), c.coarse.keyframes.size());
+  EXPECT_GT(stats.triangulated, 4 * stats.mesh_confirmed);  // the flat square is off the bumps almost everywhere
+  for (double azimuth : {4.0, 20.0, 36.0, 52.0}) {  // halfway between two keyframes
+    const WorldToCamera truth = synthetic::capPose(2.6, 25, azimuth);
+    const TrackingResult r = relocalizer.relocalize(greyOfBgr(c.render(truth)), c.view, cv::Mat());
+    ASSERT_TRUE(r.ok) << "azimuth " << azimuth << ": " << r.failure;
+    const double rotation = rotationErrorDeg(r.pose, truth), centre = (r.pose.cameraCentre() - truth.cameraCentre()).norm();
+    std::printf("coarse mesh, view at azimuth %.0f: keyframe %d, %d inliers of %d matches, rms %.2f px; rotation error "
+                "%.3f deg, centre %.4f\n", azimuth, r.keyframe, r.inliers, r.tracked, r.rms_px, rotation, centre);
+    // Measured: 0.04-0.10 deg and 0.002-0.005; with every feature at the mesh's depth,
+    // 0.33-0.63 deg and 0.015-0.030 (the keyframes are 4 deg away).
+    EXPECT_LT(rotation, 0.2) << "azimuth " << azimuth;
+    EXPECT_LT(centre, 0.01) << "azimuth " << azimuth;  // of 2.6
+  }
+}
+
+TEST(Relocalizer, SpreadsTheLiveFeaturesOverTheImage) {
+  // A strongly textured object in view (the object to diminish; eval's pasted box) must not take
+  // the feature budget from the rest of the scene: on dino the box took ~200 of 1000 ORB features
+  // and left the dinosaur a third of the matches it needed.
+  const CoarseMeshScene c = coarseMeshScene();
+  Relocalizer relocalizer{TrackingOptions{}};
+  relocalizer.build(c.coarse);
+  const WorldToCamera truth = synthetic::capPose(2.6, 25, 20);
+  cv::Mat live = greyOfBgr(c.render(truth));
+  const cv::Rect object(live.cols / 3, live.rows / 3, live.cols / 4, live.rows / 4);  // 1/16 of the frame
+  cv::Mat noise = noiseImage(object.size(), 5);
+  noise.copyTo(live(object));
+  const TrackingResult r = relocalizer.relocalize(live, c.view, cv::Mat());
+  const std::vector<cv::KeyPoint>& features = relocalizer.lastFeatures();
+  ASSERT_FALSE(features.empty());
+  size_t on_object = 0;
+  for (const cv::KeyPoint& k : features) on_object += object.contains(cv::Point(int(k.pt.x), int(k.pt.y)));
+  std::printf("live frame with a noise patch on 1/16 of it: %zu of %zu features on the patch; %s, %d inliers\n", on_object,
+              features.size(), r.ok ? "relocalized" : r.failure, r.inliers);
+  // The strongest 1000 of the whole image: 865 on the noise (measured). Dealt out over the 4 x 3
+  // cells, the patch can have at most the share of the 4 cells it overlaps.
+  EXPECT_LT(double(on_object), double(features.size()) / 3);
+  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_LT(rotationErrorDeg(r.pose, truth), 0.3);
+}
+
 // ---- The real ViSP cube video ---------------------------------------------------------------
 
 namespace {
