@@ -14,6 +14,25 @@ add_library(diminish_hal STATIC
 target_include_directories(diminish_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(diminish_hal PUBLIC diminish_algo PRIVATE nlohmann_json::nlohmann_json)
 
+# Camera and output factories (spec strings -> backends), the file/null outputs and the pixel
+# conversions; the device backends below only where the build has them (build_config.h says which).
+target_sources(diminish_hal PRIVATE
+  camera/open_camera_source.cpp
+  camera/v4l2/pixel_conversion.cpp
+  output/open_frame_sink.cpp
+  output/file/file_sinks.cpp
+)
+target_include_directories(diminish_hal PUBLIC ${CMAKE_BINARY_DIR}/generated)
+if(DIMINISH_WITH_V4L2)
+  target_sources(diminish_hal PRIVATE camera/v4l2/v4l2_source.cpp output/v4l2/v4l2_output_sink.cpp)
+endif()
+if(DIMINISH_WITH_LIBCAMERA)
+  target_sources(diminish_hal PRIVATE camera/libcamera/open_libcamera_source.cpp)  # libcamera capture
+endif()
+if(DIMINISH_WITH_KMS)
+  target_sources(diminish_hal PRIVATE output/kms/open_kms_sink.cpp)  # KMS kiosk output
+endif()
+
 # hal/gpu/: the OpenGL ES 3 context through EGL (GBM, EGL device, surfaceless). Its own library so
 # that only what renders links EGL and GLES.
 if(NOT EGL_FOUND OR NOT GLESV2_FOUND)
@@ -24,4 +43,29 @@ target_include_directories(diminish_hal_gpu PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} P
 target_link_libraries(diminish_hal_gpu PRIVATE PkgConfig::EGL PkgConfig::GLESV2)
 if(DIMINISH_WITH_KMS)
   target_link_libraries(diminish_hal_gpu PRIVATE PkgConfig::GBM PkgConfig::LIBDRM)
+endif()
+
+# hal/gpio/: buttons and the status LED (press classification is plain code; the gpiod backend
+# is built when libgpiod is found, with its v2 API when pkg-config reports >= 2).
+target_sources(diminish_hal PRIVATE gpio/press_classifier.cpp gpio/open_button_source.cpp)
+if(DIMINISH_WITH_GPIOD)
+  target_sources(diminish_hal PRIVATE gpio/gpiod/gpiod_button_source.cpp)
+  target_link_libraries(diminish_hal PRIVATE PkgConfig::LIBGPIOD)
+  if(LIBGPIOD_VERSION VERSION_GREATER_EQUAL 2)
+    set_source_files_properties(gpio/gpiod/gpiod_button_source.cpp PROPERTIES COMPILE_DEFINITIONS DIMINISH_GPIOD_V2=1)
+  else()
+    set_source_files_properties(gpio/gpiod/gpiod_button_source.cpp PROPERTIES COMPILE_DEFINITIONS DIMINISH_GPIOD_V2=0)
+  endif()
+endif()
+
+# hal/output/kms/: the KMS kiosk output (open_kms_sink.cpp, listed above) draws with GLES through
+# hal/gpu's GBM context; its spec parser is built either way.
+target_sources(diminish_hal PRIVATE output/kms/kms_spec.cpp)
+if(DIMINISH_WITH_KMS)
+  target_link_libraries(diminish_hal PRIVATE diminish_hal_gpu PkgConfig::LIBDRM PkgConfig::GBM PkgConfig::EGL PkgConfig::GLESV2)
+endif()
+
+# hal/camera/libcamera/: the libcamera backend (open_libcamera_source.cpp, listed above).
+if(DIMINISH_WITH_LIBCAMERA)
+  target_link_libraries(diminish_hal PRIVATE PkgConfig::LIBCAMERA)
 endif()

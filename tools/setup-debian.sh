@@ -11,10 +11,21 @@ LIBS=(
   nlohmann-json3-dev libtomlplusplus-dev libcli11-dev
   libegl-dev libgles-dev libegl-mesa0 libgl1-mesa-dri libgbm-dev libdrm-dev
   libcamera-dev libgpiod-dev libsystemd-dev linux-libc-dev
+  libcamera-ipa  # libcamera's image-processing modules: without them pipelines such as vimc list no camera
   libceres-dev
+  libopencv-contrib-dev  # opencv_aruco: ChArUco boards for `diminish calibrate` (libopencv-dev pulls it in too)
 )
 # Tests and the demo: GoogleTest, real camera sequences, COLMAP to read our exports back.
 TEST=(libgtest-dev libgmock-dev googletest visp-images-data colmap sqlite3)
+# Install checks (tests/install): systemd-analyze verify/security and systemd-socket-activate,
+# dpkg-shlibdeps and file for the CPack Debian package (tools/package.sh).
+TEST+=(systemd dpkg-dev file)
+# HIL suite (tests/hil, docs/hil.md): QEMU boots Debian's kernel (fetched with apt-get download,
+# never installed) with real drivers; modules are built with gcc-12 + make against its headers;
+# busybox-static + cpio + kmod make the initramfs; v4l2loopback-source is the out-of-tree driver;
+# v4l-utils, ffmpeg, libcamera-tools, gpiod and libdrm-tests are what guest scripts call.
+TEST+=(qemu-system-x86 busybox-static cpio kmod gcc-12 make bc libelf-dev xz-utils bzip2 v4l2loopback-source
+  v4l-utils ffmpeg libcamera-tools gpiod libdrm-tests)
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi

@@ -13,4 +13,14 @@ const char* toString(ReadStatus status) {
   return "unknown";
 }
 
+const char* toString(CameraControl control) {
+  switch (control) {
+    case CameraControl::Exposure: return "exposure";
+    case CameraControl::Gain: return "gain";
+    case CameraControl::WhiteBalance: return "white-balance";
+    case CameraControl::Focus: return "focus";
+  }
+  return "unknown";
+}
+
 }  // namespace diminish::hal

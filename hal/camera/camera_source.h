@@ -7,6 +7,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "core/camera_intrinsics.h"
 #include "core/image_frame.h"
@@ -30,6 +31,21 @@ struct SourceInfo {
   std::optional<CameraIntrinsics> intrinsics;  // known calibration, if the source carries one
   double nominal_fps = 0;                      // 0 when unknown
   std::optional<int64_t> frame_count;          // replay length after start/end selection
+  // Live sources: the device node and negotiated stream, "/dev/video0 YUYV 640x480 @30"; empty for replays.
+  std::string stream;
+};
+
+// Exposure, gain, white balance and focus: read, set and locked. Capture and diminish lock them
+// (auto-exposure drifting during a capture breaks the blending and the colour ratios) and restore
+// the saved state when the mode ends.
+enum class CameraControl { Exposure, Gain, WhiteBalance, Focus };
+const char* toString(CameraControl control);
+
+struct ControlState {
+  bool supported = false;  // the device has the control (or its auto mode)
+  bool automatic = false;  // the device adjusts it itself
+  double value = 0;        // exposure in microseconds, gain as a factor, white balance in kelvin,
+                           // focus in the device's own units (dioptres for libcamera)
 };
 
 class CameraSource {
@@ -41,6 +57,16 @@ class CameraSource {
   // Ground-truth camera pose of the frame with this source index, when the dataset has one.
   virtual std::optional<WorldToCamera> groundTruthPose(int64_t source_index) const { return std::nullopt; }
   virtual std::string lastError() const { return {}; }
+
+  // Controls. A replay has none: every control reads as unsupported and setting one fails.
+  virtual ControlState control(CameraControl which) const { return {}; }
+  // Fixes the control at `value` (auto off); false with lastError() when the device lacks it.
+  virtual bool setControl(CameraControl which, double value) { return false; }
+  // Locks every supported control at its current value (auto off), remembering the prior state;
+  // returns the controls the device lacks, by name, so the caller can report them.
+  virtual std::vector<std::string> lockControls() { return {"exposure", "gain", "white-balance", "focus"}; }
+  // Restores what lockControls() saved.
+  virtual void unlockControls() {}
 };
 
 }  // namespace diminish::hal

@@ -1,0 +1,17 @@
+// Any camera from a spec string: "v4l2:/dev/v4l/by-id/...", "v4l2:card=NAME" or "v4l2:bus=INFO",
+// "libcamera:ID" (or "libcamera:" for the first camera), else a replay spec (open_replay_source.h).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "camera/camera_source.h"
+#include "camera/live_camera_options.h"
+#include "camera/replay/open_replay_source.h"
+
+namespace diminish::hal {
+
+Result<std::unique_ptr<CameraSource>> openCameraSource(const std::string& spec, const LiveCameraOptions& live,
+                                                       const ReplaySourceOptions& replay);
+
+}  // namespace diminish::hal

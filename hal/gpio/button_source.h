@@ -1,0 +1,34 @@
+// Buttons (and a status LED) as the daemon sees them: named press events delivered through a
+// file descriptor its event loop polls, never by polling the lines. Backends: gpiod (libgpiod 1.6,
+// or v2 when the build finds it) and a scripted source for tests. No libgpiod type appears here.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace diminish::hal {
+
+enum class PressKind { Short, Long };
+
+struct ButtonEvent {
+  std::string button;        // the name given in config ("a", "b", ...)
+  PressKind kind = PressKind::Short;
+  int64_t pressed_at_ns = 0;  // kernel timestamp of the (debounced) press edge, CLOCK_MONOTONIC
+  int64_t duration_ns = 0;    // how long it was held
+};
+
+class ButtonSource {
+ public:
+  virtual ~ButtonSource() = default;
+  // Readable (POLLIN) when events or timers are pending; call readEvents() then.
+  virtual int fd() const = 0;
+  // Appends every completed press to `events` (clears nothing). False on a device error, with
+  // lastError() saying what; the source stays usable where it can.
+  virtual bool readEvents(std::vector<ButtonEvent>& events) = 0;
+  // The optional status LED; a no-op when none is configured.
+  virtual void setIndicator(bool on) = 0;
+  virtual std::string lastError() const { return {}; }
+};
+
+}  // namespace diminish::hal

@@ -1,0 +1,99 @@
+#include "output/file/file_sinks.h"
+
+#include <algorithm>
+#include <cinttypes>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace diminish::hal {
+
+namespace fs = std::filesystem;
+
+VideoFileSink::VideoFileSink(fs::path file, double fps) : file_(std::move(file)), fps_(fps > 0 ? fps : 30) {}
+
+bool VideoFileSink::write(const ImageFrame& frame) {
+  const cv::Mat& image = frame.image;
+  if (image.empty() || image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3)) {
+    error_ = "frames must be 8-bit grey or BGR";
+    return false;
+  }
+  if (!writer_.isOpened()) {
+    const std::string ext = file_.extension().string();
+    int code = cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
+    if (ext == ".mkv") code = cv::VideoWriter::fourcc('F', 'F', 'V', '1');
+    if (ext == ".mp4" || ext == ".mov") code = cv::VideoWriter::fourcc('m', 'p', '4', 'v');
+    if (!writer_.open(file_.string(), cv::CAP_FFMPEG, code, fps_, image.size(), true)) {
+      error_ = file_.string() + ": cannot be opened for writing as a video";
+      return false;
+    }
+    size_ = image.size();
+  }
+  if (image.size() != size_) {
+    error_ = "frame size changed from " + std::to_string(size_.width) + "x" + std::to_string(size_.height) +
+             " in a video file";
+    return false;
+  }
+  if (image.channels() == 1) {
+    cv::cvtColor(image, colour_, cv::COLOR_GRAY2BGR);
+    writer_.write(colour_);
+  } else {
+    writer_.write(image);
+  }
+  return true;
+}
+
+std::unique_ptr<ImageSequenceSink> ImageSequenceSink::open(const fs::path& dir, std::string& error,
+                                                           std::string extension) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) {
+    error = dir.string() + ": cannot be created: " + ec.message();
+    return nullptr;
+  }
+  if (fs::exists(dir / "rgb.txt", ec)) {
+    error = dir.string() + ": already holds a recording (rgb.txt); choose an empty folder";
+    return nullptr;
+  }
+  std::unique_ptr<ImageSequenceSink> sink(new ImageSequenceSink());
+  sink->dir_ = dir;
+  sink->extension_ = std::move(extension);
+  sink->index_ = std::fopen((dir / "rgb.txt").c_str(), "w");
+  if (!sink->index_) {
+    error = (dir / "rgb.txt").string() + ": cannot be written";
+    return nullptr;
+  }
+  std::fprintf(sink->index_, "# diminish image sequence: seconds (CLOCK_MONOTONIC for live cameras) filename\n");
+  return sink;
+}
+
+ImageSequenceSink::~ImageSequenceSink() {
+  if (index_) std::fclose(index_);
+}
+
+bool ImageSequenceSink::write(const ImageFrame& frame) {
+  if (frame.image.empty() || frame.image.depth() != CV_8U) {
+    error_ = "frames must be 8-bit grey or BGR";
+    return false;
+  }
+  char name[32];
+  std::snprintf(name, sizeof name, "%06" PRIu64 ".%s", count_, extension_.c_str());
+  try {
+    if (!cv::imwrite((dir_ / name).string(), frame.image)) {
+      error_ = (dir_ / name).string() + ": cannot be written";
+      return false;
+    }
+  } catch (const cv::Exception& e) {
+    error_ = (dir_ / name).string() + ": " + e.what();
+    return false;
+  }
+  int64_t ns = std::max<int64_t>(frame.timestamp_ns, 0);
+  if (count_ > 0 && ns <= last_ns_) ns = last_ns_ + 1;
+  last_ns_ = ns;
+  std::fprintf(index_, "%" PRId64 ".%09" PRId64 " %s\n", ns / 1'000'000'000, ns % 1'000'000'000, name);
+  std::fflush(index_);  // a recording cut short stays readable
+  ++count_;
+  return true;
+}
+
+}  // namespace diminish::hal

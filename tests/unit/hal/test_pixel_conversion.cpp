@@ -1,0 +1,137 @@
+// The V4L2 pixel conversions on synthetic and real buffers (no device): each format's bytes, the
+// round trip through every output format, strides, and bad buffers.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "camera/v4l2/pixel_conversion.h"
+#include "hal_test_support.h"
+
+using namespace diminish::hal;
+using diminish::test::vispImages;
+
+namespace {
+
+double psnr(const cv::Mat& a, const cv::Mat& b) {
+  const double mse = cv::norm(a, b, cv::NORM_L2SQR) / double(a.total() * a.channels());
+  return mse <= 1e-12 ? 99.0 : 10 * std::log10(255.0 * 255.0 / mse);
+}
+
+cv::Mat klimt() {
+  cv::Mat image = cv::imread(vispImages("Klimt/Klimt.ppm").string(), cv::IMREAD_COLOR);
+  if (image.empty()) return image;
+  return image(cv::Rect(0, 0, image.cols & ~1, image.rows & ~1)).clone();  // even sizes for YUV
+}
+
+}  // namespace
+
+TEST(PixelFormats, NamesAndCodes) {
+  EXPECT_EQ(fourccOf(PixelFormat::YUYV), fourcc('Y', 'U', 'Y', 'V'));
+  EXPECT_EQ(fourccToString(fourccOf(PixelFormat::BGR24)), "BGR3");
+  EXPECT_EQ(fourccToString(0x01020304), "0x01020304");
+  EXPECT_EQ(pixelFormatFromName("mjpg"), PixelFormat::MJPEG);
+  EXPECT_EQ(pixelFormatFromName("MJPEG"), PixelFormat::MJPEG);
+  EXPECT_EQ(pixelFormatFromName("rgb3"), PixelFormat::RGB24);
+  EXPECT_EQ(pixelFormatFromName("nv12"), PixelFormat::NV12);
+  EXPECT_FALSE(pixelFormatFromName("YVYU"));
+  EXPECT_EQ(pixelFormatFromFourcc(fourcc('J', 'P', 'E', 'G')), PixelFormat::MJPEG);
+  EXPECT_FALSE(pixelFormatFromFourcc(fourcc('Y', 'V', 'Y', 'U')));
+  for (PixelFormat f : capturePreference()) EXPECT_EQ(pixelFormatFromFourcc(fourccOf(f)), f) << toString(f);
+}
+
+// BT.601 limited range: the textbook values for 100% red, and for black and white.
+TEST(PixelConversion, Yuv422BytesOfKnownColours) {
+  cv::Mat image(2, 4, CV_8UC3);
+  image.colRange(0, 2).setTo(cv::Scalar(0, 0, 255));    // red (BGR)
+  image.colRange(2, 4).setTo(cv::Scalar(255, 255, 255));  // white
+  std::vector<uint8_t> bytes;
+  std::string error;
+  ASSERT_TRUE(convertFromMat(image, PixelFormat::YUYV, bytes, error)) << error;
+  ASSERT_EQ(bytes.size(), 2u * 4 * 2);
+  EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.begin() + 8), (std::vector<uint8_t>{82, 90, 82, 240, 235, 128, 235, 128}));
+  ASSERT_TRUE(convertFromMat(image, PixelFormat::UYVY, bytes, error)) << error;
+  EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.begin() + 4), (std::vector<uint8_t>{90, 82, 240, 82}));
+  // And back: OpenCV's YUYV reader gives red and white again (within a level or two).
+  ASSERT_TRUE(convertFromMat(image, PixelFormat::YUYV, bytes, error));
+  cv::Mat back;
+  ASSERT_TRUE(convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 4, 2, 8, back, error)) << error;
+  EXPECT_LE(cv::norm(back, image, cv::NORM_INF), 3.0);
+}
+
+TEST(PixelConversion, RoundTripsARealImageThroughEveryFormat) {
+  const cv::Mat image = klimt();
+  if (image.empty()) GTEST_SKIP() << "visp-images-data is not installed";
+  cv::Mat grey;
+  cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  struct Case {
+    PixelFormat format;
+    double min_psnr;  // chroma subsampling and limited range cost a little
+  };
+  for (const Case c : {Case{PixelFormat::BGR24, 99}, Case{PixelFormat::RGB24, 99}, Case{PixelFormat::YUYV, 33},
+                       Case{PixelFormat::UYVY, 33}, Case{PixelFormat::NV12, 30}, Case{PixelFormat::GREY, 99}}) {
+    std::vector<uint8_t> bytes;
+    std::string error;
+    ASSERT_TRUE(convertFromMat(image, c.format, bytes, error)) << toString(c.format) << ": " << error;
+    const int stride = minimalStride(c.format, image.cols);
+    EXPECT_EQ(bytes.size(), imageBytes(c.format, image.cols, image.rows, stride));
+    cv::Mat back;
+    ASSERT_TRUE(convertToMat(c.format, bytes.data(), bytes.size(), image.cols, image.rows, stride, back, error))
+        << toString(c.format) << ": " << error;
+    const cv::Mat& want = c.format == PixelFormat::GREY ? grey : image;
+    ASSERT_EQ(back.type(), want.type()) << toString(c.format);
+    EXPECT_GE(psnr(back, want), c.min_psnr) << toString(c.format);
+  }
+}
+
+TEST(PixelConversion, PaddedStridesReadTheSameImage) {
+  const cv::Mat image = klimt();
+  if (image.empty()) GTEST_SKIP() << "visp-images-data is not installed";
+  for (PixelFormat f : {PixelFormat::YUYV, PixelFormat::NV12, PixelFormat::GREY, PixelFormat::BGR24}) {
+    std::vector<uint8_t> packed;
+    std::string error;
+    ASSERT_TRUE(convertFromMat(image, f, packed, error));
+    const int tight = minimalStride(f, image.cols), padded = tight + 64;
+    const int lines = f == PixelFormat::NV12 ? image.rows * 3 / 2 : image.rows;
+    std::vector<uint8_t> spaced(size_t(padded) * lines, 0xAB);
+    for (int y = 0; y < lines; ++y)
+      std::copy_n(packed.data() + size_t(y) * tight, tight, spaced.data() + size_t(y) * padded);
+    cv::Mat a, b;
+    ASSERT_TRUE(convertToMat(f, packed.data(), packed.size(), image.cols, image.rows, tight, a, error));
+    ASSERT_TRUE(convertToMat(f, spaced.data(), spaced.size(), image.cols, image.rows, padded, b, error)) << error;
+    EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << toString(f);
+  }
+}
+
+TEST(PixelConversion, DecodesMjpeg) {
+  const cv::Mat image = klimt();
+  if (image.empty()) GTEST_SKIP() << "visp-images-data is not installed";
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 95}));
+  cv::Mat back;
+  std::string error;
+  ASSERT_TRUE(convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols, image.rows, 0, back, error)) << error;
+  EXPECT_GE(psnr(back, image), 30.0);
+  // A frame torn in transfer, or of another size than negotiated, is refused.
+  std::vector<uint8_t> junk(jpeg.size(), 0x55);
+  EXPECT_FALSE(convertToMat(PixelFormat::MJPEG, junk.data(), junk.size(), image.cols, image.rows, 0, back, error));
+  EXPECT_NE(error.find("no JPEG"), std::string::npos) << error;
+  EXPECT_FALSE(convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols + 2, image.rows, 0, back, error));
+}
+
+TEST(PixelConversion, RefusesBadBuffers) {
+  std::vector<uint8_t> bytes(100);
+  cv::Mat out;
+  std::string error;
+  EXPECT_FALSE(convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 16, 16, 32, out, error));
+  EXPECT_NE(error.find("needed"), std::string::npos) << error;
+  EXPECT_FALSE(convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 3, 2, 6, out, error));
+  EXPECT_NE(error.find("even width"), std::string::npos) << error;
+  EXPECT_FALSE(convertToMat(PixelFormat::BGR24, bytes.data(), bytes.size(), 10, 2, 20, out, error));
+  EXPECT_NE(error.find("stride"), std::string::npos) << error;
+  EXPECT_FALSE(convertFromMat(cv::Mat(3, 3, CV_8UC3), PixelFormat::NV12, bytes, error));
+  EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_16UC1), PixelFormat::GREY, bytes, error));
+  EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_8UC3), PixelFormat::MJPEG, bytes, error));
+}
