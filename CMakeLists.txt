@@ -18,7 +18,7 @@ set(DIMINISH_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "The team's s
 set(DIMINISH_VISP_IMAGES_DIR "/usr/share/visp-images-data/ViSP-images" CACHE PATH "Debian visp-images-data")
 
 find_package(PkgConfig REQUIRED)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d features2d video photo)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d features2d video photo aruco)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -37,4 +37,9 @@ add_subdirectory(config)
 add_subdirectory(algo)
 add_subdirectory(hal)
 add_subdirectory(tools)
+add_subdirectory(daemon)
 add_subdirectory(tests)
+
+# cmake --install layout, systemd units, Debian package (docs/install.md).
+include(cmake/Install.cmake)
+include(cmake/Packaging.cmake)

@@ -74,3 +74,14 @@ add_library(diminish_roi STATIC
   diminish/photometric_registration.cpp
 )
 target_link_libraries(diminish_roi PUBLIC diminish_algo)
+
+# ---- Camera calibration, algo/calib/ (docs/calibration.md): board detection (chessboard, ChArUco,
+# circle grids), view selection, calibrateCamera with a quality report, the calibration store. ----
+add_library(diminish_calib STATIC
+  calib/calibration_pattern.cpp
+  calib/view_selection.cpp
+  calib/calibration.cpp
+  calib/calibration_session.cpp
+  calib/calibration_store.cpp
+)
+target_link_libraries(diminish_calib PUBLIC diminish_algo opencv_aruco PRIVATE nlohmann_json::nlohmann_json)

@@ -73,6 +73,11 @@ CREATE TABLE rois (
 ) STRICT;
 )sql",
      nullptr},
+    {3, "the stored calibration a model was captured with",
+     R"sql(
+ALTER TABLE model ADD COLUMN calibration_id TEXT;
+)sql",
+     nullptr},
 };
 
 void exec(sqlite3* db, const std::string& sql, const std::string& what) {

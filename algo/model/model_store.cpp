@@ -383,8 +383,8 @@ void updateMetadataRow(sqlite3* db, const std::string& path, const ModelMetadata
                    "UPDATE model SET created_utc = ?1, software_version = ?2, camera_identity = ?3, "
                    "scale_convention = ?4, metres_per_unit = ?5, calib_width = ?6, calib_height = ?7, "
                    "calib_fx = ?8, calib_fy = ?9, calib_cx = ?10, calib_cy = ?11, calib_k1 = ?12, calib_k2 = ?13, "
-                   "calib_p1 = ?14, calib_p2 = ?15, calib_k3 = ?16, calib_k4 = ?17, calib_k5 = ?18, calib_k6 = ?19 "
-                   "WHERE id = 1");
+                   "calib_p1 = ?14, calib_p2 = ?15, calib_k3 = ?16, calib_k4 = ?17, calib_k5 = ?18, calib_k6 = ?19, "
+                   "calibration_id = ?20 WHERE id = 1");
   update.bind(1, metadata.created_utc);
   update.bind(2, metadata.software_version);
   update.bind(3, metadata.camera_identity);
@@ -394,6 +394,10 @@ void updateMetadataRow(sqlite3* db, const std::string& path, const ModelMetadata
     bindIntrinsics(update, 6, *metadata.calibration);
   else
     for (int i = 6; i <= 19; ++i) update.bindNull(i);
+  if (metadata.calibration_id.empty())
+    update.bindNull(20);
+  else
+    update.bind(20, metadata.calibration_id);
   update.step();
 }
 
@@ -576,7 +580,7 @@ ModelMetadata ModelStore::readMetadata() const {
   Statement row(db_, path_,
                 "SELECT created_utc, software_version, camera_identity, scale_convention, metres_per_unit, "
                 "calib_width, calib_height, calib_fx, calib_fy, calib_cx, calib_cy, calib_k1, calib_k2, calib_p1, "
-                "calib_p2, calib_k3, calib_k4, calib_k5, calib_k6, (SELECT count(*) FROM model) FROM model");
+                "calib_p2, calib_k3, calib_k4, calib_k5, calib_k6, (SELECT count(*) FROM model), calibration_id FROM model");
   if (!row.step()) fail("metadata: the model table has no row");
   if (row.integer(19) != 1) fail("metadata: the model table has more than one row");
   ModelMetadata metadata;
@@ -594,6 +598,7 @@ ModelMetadata ModelStore::readMetadata() const {
     metadata.calibration = readIntrinsics(row, 5, &size_problem);
     if (!size_problem.empty()) fail("metadata: calibration " + size_problem);
   }
+  if (!row.isNull(20)) metadata.calibration_id = row.text(20);
   const std::string problem = metadataProblem(metadata);
   if (!problem.empty()) fail("metadata: " + problem);
   return metadata;

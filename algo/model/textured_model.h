@@ -42,6 +42,9 @@ struct ModelMetadata {
   std::string software_version;    // diminish version that wrote the model
   std::string camera_identity;     // stable id of the camera that captured it
   std::optional<CameraIntrinsics> calibration;  // the calibration the capture used
+  // Which stored calibration that was (algo/calib/calibration_store.h; format 3); empty when the
+  // intrinsics came from elsewhere (the dataset, a file, a given value).
+  std::string calibration_id;
   // What one model unit means: "median-depth" (monocular bootstrap, median scene depth = 1),
   // "metre", or "dataset" (the source dataset's own units).
   std::string scale_convention = "dataset";

@@ -17,6 +17,7 @@
 #include "capture/capture_session.h"
 #include "capture/offline_build.h"
 #include "diminish/build_config.h"
+#include "diminish/calibration_lookup.h"
 #include "diminish/commands.h"
 #include "eval/trajectory.h"
 #include "model/model_store.h"
@@ -30,6 +31,7 @@ struct CaptureArgs {
   std::string source, output, kind, intrinsics, visp_xml, stats, reference;
   int64_t start = 0, end = -1;
   bool no_growth = false, no_ba = false, offline = false, overwrite = false, quiet = false;
+  CameraChoice camera;  // --camera, --state-dir: whose stored calibration to use
 };
 
 class Failed : public std::runtime_error {
@@ -64,15 +66,22 @@ cv::Mat loadImage(const std::filesystem::path& path) {
   return image;
 }
 
-ModelMetadata metadataFor(const TexturedModel& model, const std::string& identity) {
+// The camera the capture used: its identity and, when it came from the store, which calibration.
+struct CaptureCamera {
+  std::string identity;
+  std::string calibration_id;
+};
+
+ModelMetadata metadataFor(const TexturedModel& model, const CaptureCamera& camera) {
   ModelMetadata m = model.metadata;
   m.software_version = DIMINISH_VERSION;
-  m.camera_identity = identity;
+  m.camera_identity = camera.identity;
+  m.calibration_id = camera.calibration_id;
   return m;
 }
 
 // Writes the whole model to `path` (atomically: a temporary file renamed over it).
-void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity) {
+void writeWholeModel(const TexturedModel& model, const std::string& path, const CaptureCamera& identity) {
   const std::string temporary = path + ".partial";
   {
     CreateOptions create;
@@ -98,10 +107,23 @@ void runOffline(const CaptureArgs& a, const CaptureOptions& options, json& stats
   std::vector<PosedImage> views;
   const int64_t end = a.end >= 0 ? std::min<int64_t>(a.end, int64_t(dataset->views.size())) : int64_t(dataset->views.size());
   size_t unposed = 0;
+  CaptureCamera camera{a.camera.identity.empty() ? a.source : a.camera.identity, ""};
+  std::optional<ResolvedCamera> stored;  // for datasets without a calibration of their own
   for (int64_t i = std::max<int64_t>(0, a.start); i < end; ++i) {
     const hal::DatasetView& v = dataset->views[size_t(i)];
     const CameraIntrinsics* k = dataset->intrinsicsOf(size_t(i));
-    if (!k) throw Failed("no camera intrinsics: give --intrinsics or calibrate the camera");
+    if (!k) {
+      if (!stored) {
+        auto size = hal::probeImageSize(v.image_path);
+        if (!size) throw Failed(size.error());
+        hal::SourceInfo info;
+        info.identity = a.source;
+        stored = resolveCamera(info, *size, a.camera);
+        camera.calibration_id = stored->calibration_id;
+        std::cout << "capture: camera intrinsics from " << stored->origin << "\n";
+      }
+      k = &stored->intrinsics;
+    }
     if (!v.ground_truth) {
       ++unposed;
       continue;
@@ -121,7 +143,7 @@ void runOffline(const CaptureArgs& a, const CaptureOptions& options, json& stats
   offline.bundle_adjustment = options.bundle_adjustment;
   const OfflineResult built = buildFromPosedImages(views, options, offline);
   if (!built.message.empty()) throw Failed("offline build failed: " + built.message);
-  writeWholeModel(built.model, a.output, a.source);
+  writeWholeModel(built.model, a.output, camera);
   std::cout << "capture: offline build of " << views.size() << " posed images: " << built.model.vertices.size()
             << " vertices, " << built.model.triangles.size() << " triangles, " << built.matches << " matches";
   if (built.bundle.ran)
@@ -142,9 +164,16 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
   if (!opened) throw Failed(opened.error());
   hal::ReplaySource& source = *opened.value();
   const auto& info = source.info();
-  if (!info.intrinsics) throw Failed("no camera intrinsics: give --intrinsics or calibrate the camera");
-  const std::string why = info.intrinsics->validationError();
-  if (!why.empty()) throw Failed("camera intrinsics are invalid: " + why);
+  // The first frame gives the capture mode a stored calibration is looked up by when the source
+  // carries none; it is fed to the capture like every other.
+  ImageFrame frame;
+  const hal::ReadStatus first = source.read(frame, std::chrono::milliseconds(5000));
+  if (first != hal::ReadStatus::Frame)
+    throw Failed("reading " + a.source + ": " + (first == hal::ReadStatus::EndOfStream ? "no frames" : source.lastError()));
+  const ResolvedCamera resolved = resolveCamera(info, frame.image.size(), a.camera);
+  if (!resolved.origin.empty()) std::cout << "capture: camera intrinsics from " << resolved.origin << "\n";
+  const CameraIntrinsics& intrinsics = resolved.intrinsics;
+  const CaptureCamera camera{resolved.identity, resolved.calibration_id};
   const auto reference = readReference(a.reference);
 
   // The store is created at the first keyframe: a capture that never bootstraps leaves no file.
@@ -153,21 +182,22 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
     if (!store) {
       TexturedModel empty;
       empty.metadata.scale_convention = "median-depth";
-      empty.metadata.calibration = *info.intrinsics;
+      empty.metadata.calibration = intrinsics;
       CreateOptions create;
       create.overwrite = a.overwrite;
-      store.emplace(ModelStore::create(a.output, metadataFor(empty, info.identity), create));
+      store.emplace(ModelStore::create(a.output, metadataFor(empty, camera), create));
     }
     store->appendKeyframe(kf);
   };
-  CaptureSession session(*info.intrinsics, options, sink);
-  ImageFrame frame;
+  CaptureSession session(intrinsics, options, sink);
   size_t frames = 0;
   std::vector<double> tracking_ms;
-  while (true) {
-    const hal::ReadStatus status = source.read(frame, std::chrono::milliseconds(5000));
-    if (status == hal::ReadStatus::EndOfStream) break;
-    if (status != hal::ReadStatus::Frame) throw Failed("reading " + a.source + ": " + source.lastError());
+  for (bool have_frame = true;; have_frame = false) {
+    if (!have_frame) {
+      const hal::ReadStatus status = source.read(frame, std::chrono::milliseconds(5000));
+      if (status == hal::ReadStatus::EndOfStream) break;
+      if (status != hal::ReadStatus::Frame) throw Failed("reading " + a.source + ": " + source.lastError());
+    }
     const auto begin = std::chrono::steady_clock::now();
     const CaptureProgress p = session.feed(frame);
     if (p.state != CaptureState::Bootstrapping)
@@ -195,7 +225,7 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
   const CaptureSummary summary = session.finish();
   if (summary.bundle.ran) {
     store.reset();  // the refined poses replace the ones stored while capturing
-    writeWholeModel(session.model(), a.output, info.identity);
+    writeWholeModel(session.model(), a.output, camera);
   } else {
     store->writeGeometry(session.model().vertices, session.model().triangles);
     store->writeColourRatios(session.model().colour_ratios);
@@ -253,6 +283,7 @@ void addCaptureCommand(CLI::App& app) {
   cmd->add_option("--kind", a.kind, "Source kind, when the path does not tell it");
   cmd->add_option("--intrinsics", a.intrinsics, "Calibration file: `fx fy cx cy [k1 ...]`")->check(CLI::ExistingFile);
   cmd->add_option("--visp-xml", a.visp_xml, "ViSP camera XML calibrating an image folder")->check(CLI::ExistingFile);
+  addCameraOptions(cmd, a.camera);  // without --intrinsics: the stored calibration of the camera (diminish calibrate)
   cmd->add_option("--start", a.start, "First frame (0-based)")->check(CLI::NonNegativeNumber);
   cmd->add_option("--end", a.end, "One past the last frame");
   cmd->add_flag("--no-growth", a.no_growth, "Keep the bootstrap's mesh: no map growth");

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "calib/calibration_store.h"
 #include "diminish/commands.h"
 #include "model/model_export.h"
 #include "model/model_schema.h"
@@ -55,6 +56,25 @@ std::string intrinsicsText(const CameraIntrinsics& c) {
   return text.str();
 }
 
+// What the state directory says about the stored calibration `id` ("<camera>/<mode>@<created>"):
+// its quality when the file still holds it, else that it was replaced or is not on this machine.
+json storedCalibrationInfo(const std::string& id) {
+  const size_t slash = id.find('/'), at = id.rfind('@');
+  if (slash == std::string::npos || at == std::string::npos || at < slash) return {{"status", "unreadable id"}};
+  const auto file = std::filesystem::path(settings().store.state_dir) / "calibrations" / id.substr(0, slash) /
+                    (id.substr(slash + 1, at - slash - 1) + ".json");
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) return {{"status", "not in " + settings().store.state_dir}, {"file", file.string()}};
+  try {
+    const calib::StoredCalibration c = calib::readCalibrationFile(file);
+    if (c.id != id) return {{"status", "replaced by " + c.id}, {"file", file.string()}};
+    return {{"status", "stored"}, {"file", file.string()}, {"verdict", calib::toString(c.verdict)}, {"rms_px", c.rms_px},
+            {"views", c.views}, {"pattern", c.pattern}};
+  } catch (const std::exception& e) {
+    return {{"status", std::string("unreadable: ") + e.what()}, {"file", file.string()}};
+  }
+}
+
 json modelInfo(const ModelStore& store) {
   const ModelMetadata metadata = store.readMetadata();
   const std::vector<KeyframeRecord> records = store.keyframeRecords();
@@ -75,6 +95,8 @@ json modelInfo(const ModelStore& store) {
   info["software_version"] = metadata.software_version;
   info["camera_identity"] = metadata.camera_identity;
   info["calibration"] = metadata.calibration ? intrinsicsJson(*metadata.calibration) : json(nullptr);
+  info["calibration_id"] = metadata.calibration_id.empty() ? json(nullptr) : json(metadata.calibration_id);
+  if (!metadata.calibration_id.empty()) info["calibration_stored"] = storedCalibrationInfo(metadata.calibration_id);
   info["scale_convention"] = metadata.scale_convention;
   info["metres_per_unit"] = metadata.metres_per_unit;
   info["keyframes"] = records.size();
@@ -120,6 +142,16 @@ void printInfo(const json& info) {
     CameraIntrinsics k = CameraIntrinsics::pinhole(c["width"], c["height"], c["fx"], c["fy"], c["cx"], c["cy"]);
     k.distortion = c["distortion"].get<std::array<double, 8>>();
     std::printf("calibration     %s\n", intrinsicsText(k).c_str());
+    if (!info["calibration_id"].is_null()) {
+      const json& stored = info["calibration_stored"];
+      std::string status = stored.value("status", "");
+      if (status == "stored")
+        status = "verdict " + stored["verdict"].get<std::string>() + ", RMS " + std::to_string(stored["rms_px"].get<double>()).substr(0, 5) +
+                 " px over " + std::to_string(stored["views"].get<size_t>()) + " views";
+      std::printf("  stored as     %s (%s)\n", info["calibration_id"].get<std::string>().c_str(), status.c_str());
+    } else {
+      std::printf("  stored as     (not from the calibration store)\n");
+    }
   } else {
     std::printf("calibration     none recorded\n");
   }

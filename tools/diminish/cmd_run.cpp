@@ -22,7 +22,9 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "calib/calibration_store.h"
 #include "camera/replay/open_replay_source.h"
+#include "diminish/calibration_lookup.h"
 #include "diminish/commands.h"
 #include "diminish/roi.h"
 #include "diminish/run_support.h"
@@ -43,6 +45,7 @@ struct RunArgs {
   std::string roi_pixel, roi_size = "40,80", paste_box;
   std::vector<std::string> cylinders;
   bool video = false, no_images = false, quiet = false;
+  CameraChoice camera;  // --camera, --state-dir: whose stored calibration to use, and the model check
 };
 
 struct FrameRange {
@@ -81,9 +84,20 @@ std::unique_ptr<hal::ReplaySource> openSource(const RunArgs& a, const FrameRange
   return std::move(opened.value());
 }
 
-CameraIntrinsics cameraOf(const hal::ReplaySource& source) {
-  if (!source.info().intrinsics) throw std::runtime_error("no camera intrinsics: give --intrinsics or calibrate the camera");
-  return *source.info().intrinsics;
+// The camera of the frames in `range`: the source's own intrinsics, else the stored calibration
+// for its identity and the size of its first frame.
+ResolvedCamera cameraOf(const RunArgs& a, const FrameRange& range) {
+  auto probe = openSource(a, range);
+  cv::Size size;
+  if (!probe->info().intrinsics) {
+    ImageFrame first;
+    if (probe->read(first, std::chrono::milliseconds(5000)) != hal::ReadStatus::Frame)
+      throw std::runtime_error("reading " + a.sequence + ": no frame in the range (" + probe->lastError() + ")");
+    size = first.image.size();
+  }
+  ResolvedCamera camera = resolveCamera(probe->info(), size, a.camera);
+  if (!camera.origin.empty()) std::cout << "run: camera intrinsics from " << camera.origin << "\n";
+  return camera;
 }
 
 // Camera-to-world centre and Hamilton quaternion, the layout of reference-poses.txt.
@@ -192,6 +206,7 @@ void run(const RunArgs& a) {
 
   // The model: stored, or captured from the first frames of the sequence.
   TexturedModel model;
+  bool loaded_model = false;
   FrameRange range;
   if (!a.range.empty()) range = parseRange(a.range, "--range");
   if (!a.model.empty()) {
@@ -199,6 +214,7 @@ void run(const RunArgs& a) {
     open.read_only = true;
     model = ModelStore::open(a.model, open).load();
     if (!a.capture.empty()) throw std::invalid_argument("give --model or --capture, not both");
+    loaded_model = true;
   } else {
     FrameRange capture{0, std::nullopt};
     if (!a.capture.empty()) capture = parseRange(a.capture, "--capture");
@@ -210,15 +226,24 @@ void run(const RunArgs& a) {
     }
     auto source = openSource(a, capture);
     std::cout << "run: capturing the model on frames " << capture.begin << ".." << *capture.end - 1 << "\n";
-    CapturedModel captured = captureFromSource(*source, cameraOf(*source), config.capture);
+    const ResolvedCamera capture_camera = cameraOf(a, capture);
+    CapturedModel captured = captureFromSource(*source, capture_camera.intrinsics, config.capture);
+    captured.model.metadata.camera_identity = capture_camera.identity;
+    captured.model.metadata.calibration_id = capture_camera.calibration_id;
     std::cout << "run: " << captured.message << "\n";
     model = std::move(captured.model);
     if (a.range.empty()) range.begin = *capture.end;
   }
 
-  auto probe = openSource(a, range);
-  const CameraIntrinsics camera = cameraOf(*probe);
-  probe.reset();
+  const ResolvedCamera live = cameraOf(a, range);
+  const CameraIntrinsics camera = live.intrinsics;
+  if (loaded_model) {
+    // A recording's identity is its path, which a copy or another spelling changes: only a named
+    // camera (--camera) is held to the model's.
+    const calib::ModelCameraCheck check = calib::checkModelCamera(model.metadata, a.camera.identity.empty() ? "" : live.identity, camera);
+    if (!check.ok) throw std::runtime_error("--model " + a.model + ": " + check.message);
+    if (!check.message.empty()) std::cout << "run: " << check.message << "\n";
+  }
   const DiminishOptions options = diminishOptionsFrom(config);
   const RenderSettings render = renderSettingsFrom(config.render);
 
@@ -341,7 +366,7 @@ void run(const RunArgs& a) {
   if (!a.save_model.empty()) {
     model.rois = pipeline.rois();
     if (!model.scene_up) model.scene_up = pipeline.sceneUp();
-    writeWholeModel(model, a.save_model, a.sequence);
+    writeWholeModel(model, a.save_model, model.metadata.camera_identity.empty() ? a.sequence : model.metadata.camera_identity);
     std::cout << "run: wrote the model to " << a.save_model << "\n";
   }
   std::ofstream(fs::path(a.output) / "summary.json") << summary.dump(2) << "\n";
@@ -366,6 +391,7 @@ void addRunCommand(CLI::App& app) {
   cmd->add_option("--kind", a->kind, "Source kind when it cannot be told from the path");
   cmd->add_option("--intrinsics", a->intrinsics, "Camera calibration file `fx fy cx cy [k1 ...]`")->check(CLI::ExistingFile);
   cmd->add_option("--visp-xml", a->visp_xml, "A ViSP camera XML with the calibration")->check(CLI::ExistingFile);
+  addCameraOptions(cmd, a->camera);  // without --intrinsics: the stored calibration of the camera
   cmd->add_option("--model", a->model, "A stored model (.t3dm); otherwise one is captured with --capture")->check(CLI::ExistingFile);
   cmd->add_option("--capture", a->capture, "Frames A:B to capture the model on (default: the first half, or up to --range)");
   cmd->add_option("--range", a->range, "Frames C:D to diminish (default: after the capture frames)");

@@ -58,7 +58,7 @@ TEST_F(ModelCli, InfoJsonIsOneParseableObject) {
 TEST_F(ModelCli, VerifyDecodesEveryImage) {
   test::CommandResult result = diminish("model verify --integrity " + test::quoted(path_));
   ASSERT_EQ(result.exit_code, 0) << result.output;
-  EXPECT_NE(result.output.find("OK: format 2, 3 keyframes decoded, 30 vertices, 40 triangles, integrity_check ok"),
+  EXPECT_NE(result.output.find("OK: format " + std::to_string(model_schema::kCurrentFormatVersion) + ", 3 keyframes decoded, 30 vertices, 40 triangles, integrity_check ok"),
             std::string::npos)
       << result.output;
 
@@ -127,16 +127,16 @@ TEST_F(ModelCli, ReadingCommandsLeaveAnOldFormatAloneAndRecoverUpgradesIt) {
   const std::vector<char> before = test::readBytes(old);
   test::CommandResult result = diminish("model info " + test::quoted(old));
   ASSERT_EQ(result.exit_code, 0) << result.output;
-  EXPECT_NE(result.output.find("format          1 (read through an in-memory migration to 2"), std::string::npos)
+  EXPECT_NE(result.output.find("format          1 (read through an in-memory migration to " + std::to_string(model_schema::kCurrentFormatVersion) + ""), std::string::npos)
       << result.output;
   EXPECT_EQ(diminish("model verify " + test::quoted(old)).exit_code, 0);
   EXPECT_EQ(test::readBytes(old), before);
 
   result = diminish("model recover " + test::quoted(old));
   ASSERT_EQ(result.exit_code, 0) << result.output;
-  EXPECT_NE(result.output.find("format 2 (was 1), 2 keyframes"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("format " + std::to_string(model_schema::kCurrentFormatVersion) + " (was 1), 2 keyframes"), std::string::npos) << result.output;
   result = diminish("model info " + test::quoted(old));
-  EXPECT_NE(result.output.find("format          2 (current)"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("format          " + std::to_string(model_schema::kCurrentFormatVersion) + " (current)"), std::string::npos) << result.output;
 }
 
 }  // namespace
