@@ -15,6 +15,8 @@ struct StoreSettings {
   // hostile model must not make us allocate gigabytes).
   int max_image_width = 8192;
   int max_image_height = 8192;
+  // Models, calibrations and snapshots live here (the daemon's StateDirectory); tools take it too.
+  std::string state_dir = "/var/lib/diminish";
 };
 
 // [gpu]: where the OpenGL ES 3 context comes from (hal/gpu/gpu_context.h).
@@ -65,12 +67,40 @@ struct DiminishConfig {
   int stale_frames = 10;
 };
 
+// [daemon]: diminishd, the appliance daemon (docs/daemon.md).
+struct DaemonConfig {
+  std::string socket = "/run/diminish/diminishd.sock";  // the control socket (docs/protocol.md)
+  std::string group;               // the socket's group (mode 0660), and who besides root may change state; empty: the daemon's own
+  int max_clients = 16;            // connections at once; more are refused
+  int max_line_bytes = 65536;      // a longer request line gets an error and the connection is dropped
+  int max_pending = 8;             // requests of one client waiting for a reply; more get an error
+  std::string model;               // model to load at start when the state file names none; empty: none
+  std::string source = "v4l2:/dev/video0";  // camera spec (hal/camera/open_camera_source.h) or a replay
+  std::string intrinsics;          // calibration file `fx fy cx cy [k1 ...]` for a source without one; empty: state_dir/calibration.txt if present
+  int width = 640, height = 480;   // live camera request
+  double fps = 30;
+  std::string replay_mode = "live";  // live (paced, freshest frame) or step (every frame, only while capturing or diminishing)
+  bool replay_loop = true;         // live replays start again after their last frame
+  std::string replay_range;        // "A:B": the frames of a replay to play (B exclusive, may be empty)
+  std::string output = "null";     // frame sink spec (hal/output/open_frame_sink.h)
+  std::string button_chip = "gpiochip0";
+  std::string button_a, button_b, led;  // GPIO line names or offsets; empty: none
+  int long_press_ms = 1000;
+  int debounce_ms = 30;
+  std::string a_short = "capture-toggle", a_long = "capture-cancel";
+  std::string b_short = "diminish-toggle", b_long = "roi-centre";
+  std::string ab_long = "calibrate-toggle";              // both buttons held together
+  std::string calibration_pattern = "chessboard:9x6:25";  // the board a button-started calibration looks for
+  int roi_radius_px = 40, roi_height_px = 80;  // an ROI placed by button or `roi place` without a size
+};
+
 struct Settings {
   StoreSettings store;
   CaptureOptions capture;  // [capture]: pre-observation thresholds (docs/capture.md)
   GpuConfig gpu;
   RenderConfig render;
   DiminishConfig diminish;
+  DaemonConfig daemon;
 };
 
 // Every problem found, each as "file:line:column: message".

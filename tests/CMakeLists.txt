@@ -18,3 +18,6 @@ function(diminish_add_test name)
 endfunction()
 
 add_subdirectory(unit)
+add_subdirectory(integration)  # diminishd through its socket (label integration, docs/daemon.md)
+add_subdirectory(hil)  # real kernel drivers under QEMU (label hil, docs/hil.md)
+add_subdirectory(install)  # cmake --install, systemd units, Debian package (label install)

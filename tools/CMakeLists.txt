@@ -1,5 +1,6 @@
 # tools/: thin command-line front ends over algo/ and hal/, and the synthetic-sequence generator.
 add_subdirectory(synth)
+add_subdirectory(diminishctl)  # the daemon's command-line client
 
 add_executable(diminish
   diminish/main.cpp
@@ -15,6 +16,10 @@ add_executable(diminish
   diminish/cmd_run.cpp
   diminish/cmd_eval.cpp
   diminish/run_support.cpp
+  diminish/cmd_record.cpp
+  diminish/cmd_replay_to_v4l2.cpp
+  diminish/cmd_calibrate.cpp
+  diminish/calibration_lookup.cpp
 )
 target_link_libraries(diminish PRIVATE diminish_algo diminish_hal diminish_config diminish_synth CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(diminish PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -23,3 +28,5 @@ target_compile_definitions(diminish PRIVATE DIMINISH_SHARED_DIR="${DIMINISH_SHAR
 target_link_libraries(diminish PRIVATE diminish_capture)
 target_link_libraries(diminish PRIVATE diminish_render diminish_hal_gpu)  # bench render
 target_link_libraries(diminish PRIVATE diminish_dr diminish_eval)  # run, eval, bench run
+target_link_libraries(diminish PRIVATE diminish_config_mapping)  # shared with the daemon
+target_link_libraries(diminish PRIVATE diminish_calib)  # calibrate; capture and run find stored calibrations

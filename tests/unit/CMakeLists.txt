@@ -34,3 +34,15 @@ diminish_add_test(test_capture_cli SOURCES capture/test_capture_cli.cpp LABELS d
 add_dependencies(test_capture_cli diminish)
 add_subdirectory(diminish)
 add_subdirectory(eval)
+
+# hal/gpio: press classification and the button factory's errors (gpio-sim runs under tests/hil).
+diminish_add_test(test_hal_buttons SOURCES hal/test_buttons.cpp LABELS unit)
+# Camera calibration (algo/calib): real ViSP grid images, synthetic boards, the store, the CLI.
+add_subdirectory(calib)
+# hal/ devices without a device: pixel conversions, V4L2 identities, outputs, record / replay-to-v4l2.
+diminish_add_test(test_hal_io SOURCES hal/test_pixel_conversion.cpp hal/test_v4l2_backend.cpp hal/test_frame_sinks.cpp LABELS unit)
+target_link_libraries(test_hal_io PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(test_hal_io PRIVATE DIMINISH_DATASET_FIXTURES="${PROJECT_SOURCE_DIR}/tests/fixtures/datasets")
+add_dependencies(test_hal_io diminish)
+# hal/output/kms and hal/camera/libcamera without devices: spec parsing and errors (vkms, vimc under tests/hil).
+diminish_add_test(test_hal_kms_libcamera SOURCES hal/test_kms_libcamera.cpp LABELS unit)

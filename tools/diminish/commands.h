@@ -22,6 +22,9 @@ void addConfigCommand(CLI::App& app);   // cmd_config.cpp: config --print
 void addRunCommand(CLI::App& app);      // cmd_run.cpp: the diminish loop on a recorded sequence
 void addEvalCommand(CLI::App& app);     // cmd_eval.cpp: diminished-reality quality with pasted occluders
 void addBenchCommand(CLI::App& app);    // cmd_bench.cpp: the `bench` group (codec, capture, render, run)
+void addRecordCommand(CLI::App& app);   // cmd_record.cpp: record a source to an image sequence
+void addReplayToV4l2Command(CLI::App& app);  // cmd_replay_to_v4l2.cpp: feed a sequence into v4l2loopback
+void addCalibrateCommand(CLI::App& app);  // cmd_calibrate.cpp: camera calibration from views of a board
 
 // `bench` members, called from addBenchCommand().
 void addBenchCaptureCommand(CLI::App& bench);  // cmd_bench_capture.cpp: `bench capture`

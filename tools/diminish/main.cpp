@@ -36,6 +36,9 @@ int main(int argc, char** argv) {
   addSynthCommand(app);
   addConfigCommand(app);
   addBenchCommand(app);
+  addRecordCommand(app);
+  addReplayToV4l2Command(app);
+  addCalibrateCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,6 +1,6 @@
-// What `diminish capture`, `run`, `eval` and `bench run` share: settings mapped onto the algo/
-// option structs, a GPU context from [gpu], an in-memory capture from a source, whole-model
-// writes, and the side-by-side picture.
+// What `diminish capture`, `run`, `eval` and `bench run` share: a GPU context from [gpu], an
+// in-memory capture from a source, and the side-by-side picture (the option mapping and
+// whole-model writes live in config/option_mapping.h, shared with the daemon).
 #pragma once
 
 #include <memory>
@@ -13,19 +13,17 @@
 #include "capture/capture_session.h"
 #include "diminish/diminish_pipeline.h"
 #include "gpu/gpu_context.h"
+#include "option_mapping.h"
 #include "render/ibr_renderer.h"
 #include "settings.h"
 
 namespace diminish::tool {
 
-RenderSettings renderSettingsFrom(const RenderConfig& config);
-DiminishOptions diminishOptionsFrom(const Settings& settings);
+// renderSettingsFrom, diminishOptionsFrom and writeWholeModel come from config/option_mapping.h
+// (shared with the daemon).
 
 // The one GL context of the process, from [gpu]; throws std::runtime_error naming what was tried.
 std::unique_ptr<hal::GpuContext> makeGpuContext();
-
-// Writes the whole model to `path` atomically (a temporary file renamed over it).
-void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity);
 
 struct CapturedModel {
   TexturedModel model;

@@ -1,0 +1,28 @@
+// What the tools and the daemon share beyond the settings themselves: the settings mapped onto
+// the algo/ option structs, the GL context from [gpu], and whole-model writes. A library both
+// link (diminish_config_mapping), so that tools/ and daemon/ never include each other.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "diminish/diminish_pipeline.h"
+#include "gpu/gpu_context.h"
+#include "model/textured_model.h"
+#include "render/ibr_renderer.h"
+#include "settings.h"
+
+namespace diminish {
+
+RenderSettings renderSettingsFrom(const RenderConfig& config);
+DiminishOptions diminishOptionsFrom(const Settings& settings);
+
+// A GL context from [gpu]; throws std::runtime_error naming every platform tried.
+std::unique_ptr<hal::GpuContext> makeGpuContext(const GpuConfig& config);
+
+// Writes the whole model to `path` atomically: into `path`.partial, renamed over `path` only once
+// complete, so a failed or interrupted write leaves the previous file as it was. Throws on failure
+// (and removes the partial file).
+void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity);
+
+}  // namespace diminish

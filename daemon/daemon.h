@@ -1,0 +1,130 @@
+// diminishd: the state machine and the commands, on the event loop (docs/daemon.md).
+//
+//   idle --capture start--> capturing --capture stop / end of a step replay--> building --> ready
+//   ready --diminish on--> diminishing --diminish off--> ready;  capturing --capture cancel--> idle|ready
+//   idle|ready --calibrate start--> calibrating --calibrate stop|cancel--> idle|ready
+//   idle --model load--> ready;  on start the last active model (and its ROIs) is loaded again.
+// Beside the state, degraded conditions (no-camera, tracking-lost, gpu-unavailable,
+// storage-error, output-error) are set and cleared as they happen. Every change is logged once,
+// sent to subscribers as an event, and given to systemd as STATUS=.
+#pragma once
+
+#include <chrono>
+#include <csignal>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "control_server.h"
+#include "engine.h"
+#include "event_loop.h"
+#include "settings.h"
+#include "state_dir.h"
+#include "worker.h"
+
+namespace diminish::hal {
+class ButtonSource;
+}
+
+namespace diminish::daemon {
+
+// Blocks SIGTERM, SIGINT and SIGHUP (and ignores SIGPIPE) in the calling thread, and so in every
+// thread started after it: call it first in main(), so that only the loop's signalfd sees them.
+sigset_t blockDaemonSignals();
+
+enum class Mode { Idle, Capturing, Building, Ready, Diminishing, Calibrating };
+const char* toString(Mode mode);
+
+class Daemon final : public EngineListener {
+ public:
+  explicit Daemon(Settings settings);
+  ~Daemon() override;
+  // Runs until SIGTERM or SIGINT; the process exit code.
+  int run();
+
+  // A request's answer: to a socket client, or to the log for a button.
+  struct Reply {
+    std::function<void(nlohmann::json)> ok;
+    std::function<void(const std::string&)> error;
+  };
+
+ private:
+  // EngineListener (loop thread).
+  void onSource(const SourceReport& report) override;
+  void onGpu(bool available, const std::string& message) override;
+  void onCaptureProgress(const CaptureReport& report) override;
+  void onDiminishState(DiminishState state) override;
+  void onOutputError(const std::string& message) override;
+  void onCalibrationProgress(const calib::CalibrationProgress& progress) override;
+
+  void handleRequest(uint64_t client, const Peer& peer, const nlohmann::json& id, const nlohmann::json& request);
+  void dispatch(const std::string& cmd, const nlohmann::json& request, Reply reply, uint64_t client);
+
+  // Actions (shared by the socket and the buttons).
+  void startCapture(Reply reply);
+  void stopCapture(Reply reply);
+  void cancelCapture(Reply reply);
+  void setDiminish(bool on, Reply reply);
+  void placeRoi(cv::Point2f pixel, double radius_px, double height_px, bool append, Reply reply);
+  void snapshot(std::string name, Reply reply);
+  void saveModel(const std::string& name, Reply reply);
+  void loadModel(const std::string& name, std::optional<std::vector<CylinderRoi>> rois, Reply reply);
+  void deleteModel(const std::string& name, Reply reply);
+  void modelInfo(const std::string& name, Reply reply);
+  void calibrate(const nlohmann::json& request, Reply reply);
+  void runAction(const std::string& action);
+
+  void setMode(Mode mode);
+  void setDegraded(const std::string& condition, bool active, const std::string& reason = {});
+  void setRois(std::vector<CylinderRoi> rois);
+  void persistState();
+  void publishStatus();
+  nlohmann::json status() const;
+  void event(nlohmann::json event);
+  void onButtons();
+  std::string pressButton(const std::string& button, bool long_press);  // runs its configured action; returns it
+  void tick();
+  void openButtons();
+  void runPendingLongPress();
+
+  Settings settings_;
+  StateDir state_dir_;
+  EventLoop loop_;
+  std::unique_ptr<ControlServer> server_;
+  std::unique_ptr<Engine> engine_;
+  Worker worker_;
+  std::unique_ptr<hal::ButtonSource> buttons_;
+  // A long press waits briefly for the other button's: both together run daemon.ab_long.
+  struct PendingLongPress {
+    std::string button;
+    std::chrono::steady_clock::time_point at;
+  };
+  std::optional<PendingLongPress> pending_long_;
+
+  Mode mode_ = Mode::Idle;
+  std::map<std::string, std::string> degraded_;  // condition -> reason
+  std::shared_ptr<const TexturedModel> model_;
+  std::string model_name_;                       // empty: none, or built and not saved yet
+  std::vector<CylinderRoi> rois_;
+  std::optional<CaptureReport> capture_;
+  std::string capture_phase_;
+  std::optional<DiminishState> pipeline_state_;
+  std::optional<calib::CalibrationProgress> calibration_;
+  std::string calibration_pattern_;
+  bool tracked_since_on_ = false;
+  bool source_open_ = false, source_ended_ = false, gpu_available_ = false, gpu_known_ = false;
+  std::string source_description_, gpu_description_;
+  bool ready_sent_ = false;
+  std::string last_status_line_;
+  bool led_on_ = false;
+  int ticks_ = 0;
+  std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
+  std::chrono::steady_clock::time_point last_tick_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace diminish::daemon

@@ -1,0 +1,541 @@
+#include "engine.h"
+
+#include <condition_variable>
+#include <filesystem>
+
+#include <opencv2/imgproc.hpp>
+
+#include "camera/datasets/readers.h"
+#include "diminishd_build.h"
+#include "gpu/gpu_context.h"
+#include "option_mapping.h"
+#include "output/frame_sink.h"
+#if DIMINISHD_HAVE_CAMERA_FACTORY
+#include "camera/open_camera_source.h"
+#endif
+#if DIMINISHD_HAVE_OUTPUT_FACTORY
+#include "output/open_frame_sink.h"
+#endif
+
+namespace diminish::daemon {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+int64_t nowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
+// The output when the build has no sink factory, or for "null".
+class NullSink final : public hal::FrameSink {
+ public:
+  bool write(const ImageFrame&) override { return true; }
+  std::string describe() const override { return "null"; }
+};
+
+std::unique_ptr<hal::FrameSink> openSink(const std::string& spec, std::string& error) {
+#if DIMINISHD_HAVE_OUTPUT_FACTORY
+  return hal::openFrameSink(spec, error);
+#else
+  if (spec == "null") return std::make_unique<NullSink>();
+  error = "output '" + spec + "': this build has only the null output (hal/output has no factory yet)";
+  return nullptr;
+#endif
+}
+
+}  // namespace
+
+struct Engine::RenderState {
+  EngineMode mode = EngineMode::Passthrough;
+  std::unique_ptr<hal::GpuContext> gpu;
+  std::unique_ptr<hal::FrameSink> sink;
+  std::shared_ptr<const TexturedModel> model;
+  std::unique_ptr<DiminishPipeline> pipeline;  // for `model`, made when first needed
+  bool pipeline_failed = false;
+  std::vector<CylinderRoi> rois;
+  std::shared_ptr<CaptureSession> session;
+  uint64_t session_frames = 0;
+  std::shared_ptr<calib::CalibrationSession> calibration;
+  uint64_t calibration_frames = 0;
+  size_t calibration_accepted = 0;
+  ImageFrame frame;
+  cv::Mat output, shown_with_banner;
+  std::string banner;
+  Clock::time_point last_blank{};
+  bool have_frame = false, last_diminished = false;
+  std::string last_state = "off";
+  std::optional<DiminishState> reported_state;
+  bool output_failed = false;
+};
+
+Engine::Engine(EngineConfig config, EventLoop& loop, EngineListener& listener)
+    : config_(std::move(config)), loop_(loop), listener_(listener) {}
+
+Engine::~Engine() { stop(); }
+
+void Engine::start() {
+  render_heartbeat_ns_ = nowNs();
+  render_thread_ = std::thread([this] { renderLoop(); });
+  capture_thread_ = std::thread([this] { captureLoop(); });
+}
+
+void Engine::stop() {
+  quit_ = true;
+  wanted_cv_.notify_all();
+  slot_.close();
+  if (capture_thread_.joinable()) capture_thread_.join();
+  if (render_thread_.joinable()) render_thread_.join();
+}
+
+void Engine::notify(std::function<void(EngineListener&)> call) {
+  loop_.post([this, call = std::move(call)] { call(listener_); });
+}
+
+void Engine::onRender(std::function<void(RenderState&)> task) {
+  {
+    std::lock_guard lock(tasks_mutex_);
+    tasks_.push_back(std::move(task));
+  }
+  slot_.wake();
+}
+
+std::optional<CameraIntrinsics> Engine::camera() const {
+  std::lock_guard lock(info_mutex_);
+  return camera_;
+}
+void Engine::setBanner(const std::string& text) {
+  std::lock_guard lock(info_mutex_);
+  banner_ = text;
+}
+
+std::string Engine::outputDescription() const {
+  std::lock_guard lock(info_mutex_);
+  return output_description_;
+}
+std::string Engine::gpuDescription() const {
+  std::lock_guard lock(info_mutex_);
+  return gpu_description_;
+}
+bool Engine::renderAlive(std::chrono::milliseconds within) const {
+  return nowNs() - render_heartbeat_ns_.load() < std::chrono::duration_cast<std::chrono::nanoseconds>(within).count();
+}
+
+// ---- capture thread ----
+
+std::unique_ptr<hal::CameraSource> Engine::openSource(std::string& error) {
+  hal::ReplaySourceOptions replay;
+  replay.intrinsics_file = config_.intrinsics;
+  // A file that is not there yet (calibration pending) is not an error for the replay either.
+  if (!config_.intrinsics.empty() && !std::filesystem::exists(config_.intrinsics)) replay.intrinsics_file.clear();
+  replay.replay.pacing = config_.step ? hal::Pacing::Fast : hal::Pacing::Recorded;
+  replay.replay.loop = config_.loop && !config_.step;
+  replay.replay.start = config_.range_begin;
+  replay.replay.end = config_.range_end;
+#if DIMINISHD_HAVE_CAMERA_FACTORY
+  hal::LiveCameraOptions live;
+  live.width = config_.width;
+  live.height = config_.height;
+  live.fps = config_.fps;
+  auto opened = hal::openCameraSource(config_.source, live, replay);
+  if (!opened) {
+    error = opened.error();
+    return nullptr;
+  }
+  return std::move(opened.value());
+#else
+  auto opened = hal::openReplaySource(config_.source, replay);
+  if (!opened) {
+    error = opened.error() + " (this build opens replays only: hal/camera has no live camera factory yet)";
+    return nullptr;
+  }
+  return std::unique_ptr<hal::CameraSource>(std::move(opened.value()));
+#endif
+}
+
+bool Engine::waitForWanted() {
+  std::unique_lock lock(wanted_mutex_);
+  wanted_cv_.wait(lock, [this] { return quit_ || frames_wanted_; });
+  return !quit_;
+}
+
+void Engine::captureLoop() {
+  std::unique_ptr<hal::CameraSource> source;
+  ImageFrame frame;
+  std::string last_problem;
+  bool ended = false, calibrated = false, reopened_pending = false;
+  const auto announceOpened = [this](const hal::CameraSource& opened) {
+    const std::string what = opened.info().backend + ":" + opened.info().identity;
+    notify([what](EngineListener& l) { l.onSource({SourceReport::Kind::Opened, what}); });
+  };
+  const auto pause = [this](std::chrono::milliseconds how_long) {
+    std::unique_lock lock(wanted_mutex_);
+    wanted_cv_.wait_for(lock, how_long, [this] { return bool(quit_); });
+  };
+  while (!quit_) {
+    if (!source) {
+      std::string error;
+      source = openSource(error);
+      if (!source) {
+        if (error != last_problem) notify([error](EngineListener& l) { l.onSource({SourceReport::Kind::Missing, error}); });
+        last_problem = error;
+        pause(std::chrono::milliseconds(1000));  // the reopen loop
+        continue;
+      }
+      calibrated = false;
+      if (source->info().intrinsics) {  // known before any frame (a step replay reads none until asked)
+        std::lock_guard lock(info_mutex_);
+        camera_ = source->info().intrinsics;
+      }
+      // A device that opens but then gives no frame (unplugged, or a backend that opens lazily)
+      // must not flap opened/missing once a second: once it has failed, it counts as back only
+      // when a frame arrives.
+      if (last_problem.empty()) announceOpened(*source);
+      else reopened_pending = true;
+    }
+    if (ended) {
+      pause(std::chrono::milliseconds(200));
+      continue;
+    }
+    if (config_.step && !frames_wanted_) {
+      if (!waitForWanted()) break;
+      continue;
+    }
+    const hal::ReadStatus status = source->read(frame, std::chrono::milliseconds(500));
+    if (status == hal::ReadStatus::Frame) {
+      if (reopened_pending) {
+        reopened_pending = false;
+        last_problem.clear();
+        announceOpened(*source);
+      }
+      ++frames_read_;
+      if (!calibrated) {
+        calibrated = true;
+        std::optional<CameraIntrinsics> k = source->info().intrinsics;
+        std::string problem;
+        if (!k && !config_.intrinsics.empty() && std::filesystem::exists(config_.intrinsics)) {
+          auto read = hal::readIntrinsicsText(config_.intrinsics, frame.image.size());
+          if (read) k = *read;
+          else problem = read.error();
+        }
+        if (k && (k->width != frame.image.cols || k->height != frame.image.rows))
+          problem = "the calibration is for " + std::to_string(k->width) + "x" + std::to_string(k->height) + ", the camera gives " +
+                    std::to_string(frame.image.cols) + "x" + std::to_string(frame.image.rows);
+        if (!problem.empty()) {
+          k.reset();
+          notify([problem](EngineListener& l) { l.onSource({SourceReport::Kind::Error, "calibration: " + problem}); });
+        }
+        std::lock_guard lock(info_mutex_);
+        camera_ = k;
+      }
+      if (!slot_.put(frame, config_.step)) break;
+      continue;
+    }
+    if (status == hal::ReadStatus::Timeout) continue;
+    if (status == hal::ReadStatus::EndOfStream) {
+      ended = true;
+      if (config_.step) slot_.waitEmpty();  // the last frame is taken before the end is told
+      notify([](EngineListener& l) { l.onSource({SourceReport::Kind::Ended, "end of the replayed sequence"}); });
+      continue;
+    }
+    // NoCamera or Error: drop it and go round the reopen loop.
+    const std::string why = std::string(hal::toString(status)) + ": " + source->lastError();
+    if (why != last_problem) notify([why](EngineListener& l) { l.onSource({SourceReport::Kind::Missing, why}); });
+    last_problem = why;
+    source.reset();
+    pause(std::chrono::milliseconds(1000));
+  }
+}
+
+// ---- render thread ----
+
+void Engine::setMode(EngineMode mode) {
+  frames_wanted_ = mode != EngineMode::Passthrough;
+  wanted_cv_.notify_all();
+  onRender([mode](RenderState& s) {
+    if (s.pipeline && (mode == EngineMode::Diminish) != (s.mode == EngineMode::Diminish))
+      s.pipeline->setEnabled(mode == EngineMode::Diminish);
+    s.mode = mode;
+  });
+}
+
+void Engine::startCapture(std::function<void(std::string)> done) {
+  onRender([this, done = std::move(done)](RenderState& s) {
+    std::string error;
+    const auto k = camera();
+    if (!k) {
+      error = "the camera has no calibration (set daemon.intrinsics or run calibrate), or no frame arrived yet";
+    } else {
+      try {
+        s.session = std::make_shared<CaptureSession>(*k, config_.capture);
+        s.session_frames = 0;
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+    }
+    loop_.post([done, error] { done(error); });
+  });
+}
+
+void Engine::stopCapture(std::function<void(std::shared_ptr<CaptureSession>)> done) {
+  onRender([this, done = std::move(done)](RenderState& s) {
+    std::shared_ptr<CaptureSession> session = std::move(s.session);
+    s.session.reset();
+    loop_.post([done, session] { done(session); });
+  });
+}
+
+void Engine::cancelCapture() {
+  onRender([](RenderState& s) { s.session.reset(); });
+}
+
+void Engine::startCalibration(calib::SessionOptions options, std::function<void(std::string)> done) {
+  onRender([this, options, done = std::move(done)](RenderState& s) {
+    std::string error;
+    try {
+      s.calibration = std::make_shared<calib::CalibrationSession>(options);
+      s.calibration_frames = 0;
+      s.calibration_accepted = 0;
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    loop_.post([done, error] { done(error); });
+  });
+}
+
+void Engine::stopCalibration(std::function<void(std::shared_ptr<calib::CalibrationSession>)> done) {
+  onRender([this, done = std::move(done)](RenderState& s) {
+    std::shared_ptr<calib::CalibrationSession> session = std::move(s.calibration);
+    s.calibration.reset();
+    loop_.post([done, session] { done(session); });
+  });
+}
+
+void Engine::cancelCalibration() {
+  onRender([](RenderState& s) { s.calibration.reset(); });
+}
+
+void Engine::setCamera(const CameraIntrinsics& camera) {
+  {
+    std::lock_guard lock(info_mutex_);
+    camera_ = camera;
+  }
+  onRender([](RenderState& s) {
+    s.pipeline.reset();  // made again with the new camera when next needed
+    s.pipeline_failed = false;
+  });
+}
+
+void Engine::setModel(std::shared_ptr<const TexturedModel> model) {
+  onRender([model](RenderState& s) {
+    s.pipeline.reset();  // it refers to the old model
+    s.pipeline_failed = false;
+    s.model = model;
+    s.reported_state.reset();
+  });
+}
+
+void Engine::setRois(std::vector<CylinderRoi> rois) {
+  onRender([rois](RenderState& s) {
+    s.rois = rois;
+    if (s.pipeline) s.pipeline->setRois(rois);
+  });
+}
+
+void Engine::placeRoi(cv::Point2f pixel, double radius_px, double height_px,
+                      std::function<void(std::optional<CylinderRoi>, std::string, std::optional<Eigen::Vector3d>)> done) {
+  onRender([this, pixel, radius_px, height_px, done = std::move(done)](RenderState& s) {
+    std::optional<CylinderRoi> roi;
+    std::string error;
+    std::optional<Eigen::Vector3d> up;
+    if (!s.pipeline) {
+      error = "no pose: turn diminish on and let it track first";
+    } else {
+      up = s.pipeline->sceneUp();
+      try {
+        roi = s.pipeline->placeRoi(pixel, radius_px, height_px);
+        if (!roi) error = "no pose yet, or no model surface under that pixel";
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+    }
+    loop_.post([done, roi, error, up] { done(roi, error, up); });
+  });
+}
+
+void Engine::sceneUp(std::function<void(std::optional<Eigen::Vector3d>)> done) {
+  onRender([this, done = std::move(done)](RenderState& s) {
+    std::optional<Eigen::Vector3d> up;
+    if (s.pipeline) up = s.pipeline->sceneUp();
+    else if (s.model) up = s.model->scene_up;
+    loop_.post([done, up] { done(up); });
+  });
+}
+
+void Engine::snapshot(std::function<void(std::optional<Snapshot>)> done) {
+  onRender([this, done = std::move(done)](RenderState& s) {
+    std::optional<Snapshot> shot;
+    if (s.have_frame) {
+      shot.emplace();
+      const bool dim = s.mode == EngineMode::Diminish && s.pipeline && !s.pipeline->undistorted().empty();
+      shot->input = (dim ? s.pipeline->undistorted() : s.frame.image).clone();
+      shot->output = (s.output.empty() ? s.frame.image : s.output).clone();
+      shot->source_index = s.frame.source_index;
+      shot->sequence = s.frame.sequence;
+      shot->diminished = dim && s.last_diminished;
+      shot->pipeline_state = dim ? s.last_state : "off";
+    }
+    loop_.post([done, shot] { done(shot); });
+  });
+}
+
+void Engine::renderLoop() {
+  RenderState s;
+  // The GL context belongs to this thread for its whole life.
+  try {
+    s.gpu = makeGpuContext(config_.gpu);
+    const auto& info = s.gpu->info();
+    {
+      std::lock_guard lock(info_mutex_);
+      gpu_description_ = info.gl_renderer + " (" + info.device + ")";
+    }
+    const std::string what = info.gl_renderer + " via " + info.device;
+    notify([what](EngineListener& l) { l.onGpu(true, what); });
+  } catch (const std::exception& e) {
+    const std::string why = e.what();
+    notify([why](EngineListener& l) { l.onGpu(false, why); });
+  }
+  {
+    std::string error;
+    s.sink = openSink(config_.output, error);
+    if (!s.sink) {
+      notify([error](EngineListener& l) { l.onOutputError(error); });
+    } else {
+      std::lock_guard lock(info_mutex_);
+      output_description_ = s.sink->describe();
+    }
+  }
+
+  ImageFrame incoming;
+  while (!quit_) {
+    render_heartbeat_ns_ = nowNs();
+    std::deque<std::function<void(RenderState&)>> tasks;
+    {
+      std::lock_guard lock(tasks_mutex_);
+      tasks.swap(tasks_);
+    }
+    for (auto& task : tasks) task(s);
+    {
+      std::lock_guard lock(info_mutex_);
+      if (s.banner != banner_) s.banner = banner_;
+    }
+    if (!slot_.take(incoming, std::chrono::milliseconds(200))) {
+      // No frames (no camera, or a replay that ended): the output says why, once a second.
+      if (s.sink && !s.banner.empty() && Clock::now() - s.last_blank > std::chrono::seconds(1)) {
+        s.last_blank = Clock::now();
+        const cv::Size size = s.have_frame ? s.frame.image.size() : cv::Size(640, 480);
+        s.shown_with_banner.create(size, CV_8UC3);
+        s.shown_with_banner.setTo(cv::Scalar(32, 32, 32));
+        cv::putText(s.shown_with_banner, s.banner, {8, size.height / 2}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {255, 255, 255}, 1,
+                    cv::LINE_AA);
+        ImageFrame blank;
+        blank.image = s.shown_with_banner;
+        s.sink->write(blank);
+      }
+      continue;
+    }
+    std::swap(incoming, s.frame);
+    s.have_frame = true;
+    const auto begin = Clock::now();
+
+    const ImageFrame* shown = &s.frame;
+    ImageFrame result;
+    if (s.mode == EngineMode::Capture && s.session) {
+      const CaptureProgress p = s.session->feed(s.frame);
+      ++s.session_frames;
+      if (p.state_changed || p.keyframe_inserted || s.session_frames % 15 == 0) {
+        CaptureReport report{p, s.session_frames};
+        notify([report](EngineListener& l) { l.onCaptureProgress(report); });
+      }
+      s.output.release();
+    } else if (s.mode == EngineMode::Calibrate && s.calibration) {
+      if (s.calibration_frames++ % 3 == 0) {
+        try {
+          s.calibration->feed(s.frame);
+        } catch (const std::exception& e) {
+          const std::string why = std::string("calibration: ") + e.what();
+          notify([why](EngineListener& l) { l.onOutputError(why); });
+          s.calibration.reset();
+        }
+        if (s.calibration) {
+          const calib::CalibrationProgress& p = s.calibration->progress();
+          if (p.accepted != s.calibration_accepted || p.frames % 10 == 1) {
+            s.calibration_accepted = p.accepted;
+            notify([p](EngineListener& l) { l.onCalibrationProgress(p); });
+          }
+        }
+      }
+      s.output.release();
+    } else if (s.mode == EngineMode::Diminish && s.model && s.gpu) {
+      if (!s.pipeline && !s.pipeline_failed) {
+        const auto k = camera();
+        try {
+          if (!k) throw std::runtime_error("the camera has no calibration");
+          s.pipeline = std::make_unique<DiminishPipeline>(*s.model, *k, config_.diminish, config_.render);
+          s.pipeline->setRois(s.rois);
+        } catch (const std::exception& e) {
+          s.pipeline_failed = true;
+          const std::string why = std::string("diminish pipeline: ") + e.what();
+          notify([why](EngineListener& l) { l.onOutputError(why); });
+        }
+      }
+      if (s.pipeline) {
+        const DiminishFrameResult r = s.pipeline->process(s.frame, s.output);
+        s.last_diminished = r.diminished;
+        s.last_state = toString(r.state);
+        if (r.diminished) ++frames_diminished_;
+        if (!s.reported_state || *s.reported_state != r.state) {
+          s.reported_state = r.state;
+          const DiminishState state = r.state;
+          notify([state](EngineListener& l) { l.onDiminishState(state); });
+        }
+        result.image = s.output;
+        result.timestamp_ns = s.frame.timestamp_ns;
+        result.sequence = s.frame.sequence;
+        result.source_index = s.frame.source_index;
+        shown = &result;
+      }
+    } else {
+      s.output.release();
+    }
+    ImageFrame bannered;
+    if (!s.banner.empty()) {
+      // A copy into a reused buffer: the frame itself (and a snapshot of it) stays clean.
+      if (shown->image.channels() == 1) cv::cvtColor(shown->image, s.shown_with_banner, cv::COLOR_GRAY2BGR);
+      else shown->image.copyTo(s.shown_with_banner);
+      cv::putText(s.shown_with_banner, s.banner, {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 3, cv::LINE_AA);
+      cv::putText(s.shown_with_banner, s.banner, {6, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 220, 255}, 1, cv::LINE_AA);
+      bannered = *shown;
+      bannered.image = s.shown_with_banner;
+      shown = &bannered;
+    }
+    if (s.sink && !s.sink->write(*shown)) {
+      if (!s.output_failed) {
+        const std::string why = s.sink->describe() + ": " + s.sink->lastError();
+        notify([why](EngineListener& l) { l.onOutputError(why); });
+      }
+      s.output_failed = true;
+    } else {
+      s.output_failed = false;
+    }
+    ++frames_processed_;
+    last_frame_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+  }
+  // GL objects go before the context.
+  s.pipeline.reset();
+  s.session.reset();
+  s.calibration.reset();
+  s.gpu.reset();
+}
+
+}  // namespace diminish::daemon

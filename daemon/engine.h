@@ -1,0 +1,165 @@
+// The frame path of diminishd: a capture thread that reads the camera (with a reopen loop when it
+// is missing) into a freshest-frame slot, and a render thread that owns the EGL context and runs,
+// per frame, passthrough, the pre-observation capture session or the diminish pipeline, then
+// writes the output frame. The event loop drives it with commands that run on the render thread
+// between frames, and hears back through Listener calls posted to the loop thread.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "camera/camera_source.h"
+#include "calib/calibration_session.h"
+#include "camera/replay/open_replay_source.h"
+#include "capture/capture_session.h"
+#include "diminish/diminish_pipeline.h"
+#include "event_loop.h"
+#include "frame_slot.h"
+#include "settings.h"
+
+namespace diminish::hal {
+class FrameSink;
+class GpuContext;
+}  // namespace diminish::hal
+
+namespace diminish::daemon {
+
+enum class EngineMode { Passthrough, Capture, Diminish, Calibrate };
+
+struct EngineConfig {
+  std::string source;        // camera spec or replay spec
+  std::string intrinsics;    // calibration file for a source that has none; may be empty
+  int width = 640, height = 480;
+  double fps = 30;
+  bool step = false;         // replay every frame in order, only while capturing or diminishing
+  bool loop = true;
+  int64_t range_begin = 0;
+  std::optional<int64_t> range_end;
+  std::string output = "null";
+  GpuConfig gpu;
+  CaptureOptions capture;
+  DiminishOptions diminish;
+  RenderSettings render;
+};
+
+// What the camera is doing, as the loop reports it.
+struct SourceReport {
+  enum class Kind { Opened, Missing, Ended, Error } kind = Kind::Missing;
+  std::string message;  // backend + identity when opened, else why not
+};
+
+struct CaptureReport {
+  CaptureProgress progress;
+  uint64_t frames = 0;  // fed to the session since it started
+};
+
+struct Snapshot {
+  cv::Mat input, output;  // input: the live frame (undistorted while diminishing), output: what was shown
+  int64_t source_index = -1;
+  uint64_t sequence = 0;
+  bool diminished = false;
+  std::string pipeline_state;
+};
+
+// Called on the loop thread.
+class EngineListener {
+ public:
+  virtual ~EngineListener() = default;
+  virtual void onSource(const SourceReport& report) = 0;
+  virtual void onGpu(bool available, const std::string& message) = 0;
+  virtual void onCaptureProgress(const CaptureReport& report) = 0;
+  virtual void onDiminishState(DiminishState state) = 0;
+  virtual void onOutputError(const std::string& message) = 0;
+  virtual void onCalibrationProgress(const calib::CalibrationProgress& progress) = 0;
+};
+
+class Engine {
+ public:
+  Engine(EngineConfig config, EventLoop& loop, EngineListener& listener);
+  ~Engine();  // stops both threads
+  void start();
+  void stop();
+
+  // Loop-thread commands. Each runs on the render thread between frames; callbacks come back on
+  // the loop thread.
+  void setMode(EngineMode mode);
+  // Starts a capture session (passthrough output while it runs); false in `done` when the camera
+  // has no calibration yet.
+  void startCapture(std::function<void(std::string error)> done);
+  // Ends the session and hands it over (null when none ran) for the model to be built elsewhere.
+  void stopCapture(std::function<void(std::shared_ptr<CaptureSession>)> done);
+  void cancelCapture();
+  // Calibration mode: a board is looked for in every third frame (detection allocates; it is not
+  // for every displayed frame).
+  void startCalibration(calib::SessionOptions options, std::function<void(std::string error)> done);
+  void stopCalibration(std::function<void(std::shared_ptr<calib::CalibrationSession>)> done);
+  void cancelCalibration();
+  // A new calibration (from the calibrate command) replaces the camera's.
+  void setCamera(const CameraIntrinsics& camera);
+  void setModel(std::shared_ptr<const TexturedModel> model);
+  void setRois(std::vector<CylinderRoi> rois);
+  // Places an ROI through the last IBR depth (the pipeline must have tracked).
+  void placeRoi(cv::Point2f pixel, double radius_px, double height_px,
+                std::function<void(std::optional<CylinderRoi>, std::string error, std::optional<Eigen::Vector3d> up)> done);
+  // Centre of the output view, for the "roi-centre" button.
+  void snapshot(std::function<void(std::optional<Snapshot>)> done);
+  void sceneUp(std::function<void(std::optional<Eigen::Vector3d>)> done);
+
+  // The degraded conditions, shown on the output (a line of text over the frame; a dark frame with
+  // it once a second while no camera delivers). Empty: nothing shown.
+  void setBanner(const std::string& text);
+
+  // Thread-safe figures for status.
+  uint64_t framesRead() const { return frames_read_; }
+  uint64_t framesProcessed() const { return frames_processed_; }
+  uint64_t framesDiminished() const { return frames_diminished_; }
+  uint64_t framesDropped() const { return slot_.dropped(); }
+  std::optional<CameraIntrinsics> camera() const;
+  double lastFrameMs() const { return last_frame_ms_; }
+  std::string outputDescription() const;
+  std::string gpuDescription() const;
+  // The render thread went round its loop recently (watchdog).
+  bool renderAlive(std::chrono::milliseconds within) const;
+
+ private:
+  struct RenderState;
+  void captureLoop();
+  void renderLoop();
+  void onRender(std::function<void(RenderState&)> task);
+  void notify(std::function<void(EngineListener&)> call);
+  std::unique_ptr<hal::CameraSource> openSource(std::string& error);
+  bool waitForWanted();
+
+  EngineConfig config_;
+  EventLoop& loop_;
+  EngineListener& listener_;
+  FrameSlot slot_;
+  std::atomic<bool> quit_{false}, frames_wanted_{false};
+  std::mutex wanted_mutex_;
+  std::condition_variable wanted_cv_;
+
+  std::mutex tasks_mutex_;
+  std::deque<std::function<void(RenderState&)>> tasks_;
+
+  mutable std::mutex info_mutex_;
+  std::optional<CameraIntrinsics> camera_;
+  std::string output_description_, gpu_description_, banner_;
+
+  std::atomic<uint64_t> frames_read_{0}, frames_processed_{0}, frames_diminished_{0};
+  std::atomic<double> last_frame_ms_{0};
+  std::atomic<int64_t> render_heartbeat_ns_{0};
+  std::thread capture_thread_, render_thread_;
+};
+
+}  // namespace diminish::daemon

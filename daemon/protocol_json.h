@@ -1,0 +1,20 @@
+// JSON forms shared by the daemon's protocol and its state file.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include "capture/capture_session.h"
+#include "model/textured_model.h"
+
+namespace diminish::daemon {
+
+// {"base": [x, y, z], "axis": [x, y, z], "radius": r, "height": h} (model units).
+nlohmann::json roiToJson(const CylinderRoi& roi);
+// Throws std::invalid_argument naming the field that is missing or of the wrong type.
+CylinderRoi roiFromJson(const nlohmann::json& j);
+// Three finite numbers; throws std::invalid_argument naming `what`.
+Eigen::Vector3d vectorFromJson(const nlohmann::json& j, const char* what);
+
+nlohmann::json captureProgressToJson(const CaptureProgress& p, uint64_t frames);
+
+}  // namespace diminish::daemon
