@@ -3,7 +3,19 @@
 # `hilrun` is mounted writable at its host path, and job.sh there (written by run-guest.sh) runs
 # the guest script. Its exit status goes to $hilrun/rc, its output to $hilrun/guest.log.
 export PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root TERM=dumb LANG=C.UTF-8
-for d in /tmp /run /var/tmp /root /var/log; do mount -t tmpfs tmpfs $d; done
+mount -t tmpfs tmpfs /run
+# The scratch folders are tmpfs in the guest. When the source tree or the run folder lives under
+# one (a clone in /tmp, say), the host's copy of its top folder is bound back over the tmpfs.
+mkdir -p /run/hil-host
+for d in /tmp /var/tmp /root /var/log; do
+  keep=""
+  for p in "$hilrun" "$hilinit"; do
+    case "$p" in "$d"/*) rest=${p#"$d"/}; top=${rest%%/*}; case " $keep " in *" $top "*) ;; *) keep="$keep $top" ;; esac ;; esac
+  done
+  if [ -n "$keep" ]; then mkdir -p "/run/hil-host$d" && mount --bind "$d" "/run/hil-host$d"; fi
+  mount -t tmpfs tmpfs "$d"
+  for top in $keep; do mkdir -p "$d/$top" && mount --bind "/run/hil-host$d/$top" "$d/$top"; done
+done
 mkdir -p /dev/pts /dev/shm
 mount -t devpts devpts /dev/pts
 mount -t tmpfs tmpfs /dev/shm
