@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "calib/calibration_store.h"
+#include "core/atomic_file.h"
 #include "diminish/build_config.h"
 #include "diminish/roi.h"
 #include "diminishd_build.h"
@@ -409,14 +410,12 @@ void Daemon::calibrate(const json& r, Reply reply) {
                                                                          pattern, DIMINISH_VERSION);
           const fs::path file = calib::CalibrationStore(state_dir_.root()).save(stored);
           // The daemon's own calibration file, read at the next start (daemon.intrinsics empty).
-          std::ofstream out(text_file.string() + ".partial");
-          out.precision(12);
-          out << k.fx << " " << k.fy << " " << k.cx << " " << k.cy;
-          for (double d : k.distortion) out << " " << d;
-          out << "\n";
-          out.close();
-          if (!out) throw std::runtime_error("cannot write " + text_file.string());
-          fs::rename(text_file.string() + ".partial", text_file);
+          std::ostringstream line;
+          line.precision(12);
+          line << k.fx << " " << k.fy << " " << k.cx << " " << k.cy;
+          for (double d : k.distortion) line << " " << d;
+          line << "\n";
+          if (const std::string why = writeFileAtomically(text_file, line.str()); !why.empty()) throw std::runtime_error(why);
           data = {{"rms_px", outcome.report->rms_px}, {"verdict", calib::toString(outcome.report->verdict)},
                   {"views", outcome.report->views_used}, {"coverage", outcome.report->coverage}, {"id", stored.id},
                   {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}};

@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/atomic_file.h"
 #include "protocol_json.h"
 
 namespace diminish::daemon {
@@ -67,14 +68,8 @@ void StateDir::writeState(const PersistentState& state) const {
   j["model"] = state.model;
   j["rois"] = nlohmann::json::array();
   for (const auto& r : state.rois) j["rois"].push_back(roiToJson(r));
-  const fs::path file = root_ / "daemon-state.json", temporary = root_ / "daemon-state.json.partial";
-  {
-    std::ofstream out(temporary, std::ios::trunc);
-    out << j.dump(2) << "\n";
-    out.flush();
-    if (!out) throw std::runtime_error("cannot write " + temporary.string());
-  }
-  fs::rename(temporary, file);
+  if (const std::string error = writeFileAtomically(root_ / "daemon-state.json", j.dump(2) + "\n"); !error.empty())
+    throw std::runtime_error(error);
 }
 
 }  // namespace diminish::daemon

@@ -1,7 +1,7 @@
 #include "calib/calibration_store.h"
 
-#include <fcntl.h>
-#include <unistd.h>
+#include "core/atomic_file.h"
+
 
 #include <cerrno>
 #include <cmath>
@@ -42,13 +42,6 @@ uint32_t fnv1a(const std::string& s) {
 
 [[noreturn]] void fail(const std::string& what, const std::string& problem) {
   throw CalibrationStoreError(what + ": " + problem);
-}
-
-void syncPath(const fs::path& path, int flags) {
-  const int fd = ::open(path.c_str(), flags | O_CLOEXEC);
-  if (fd < 0) return;
-  ::fsync(fd);
-  ::close(fd);
 }
 
 bool sameAspect(int w1, int h1, int w2, int h2) {
@@ -221,28 +214,8 @@ fs::path CalibrationStore::save(StoredCalibration& c) const {
   fs::create_directories(file.parent_path(), ec);
   if (ec) fail(file.parent_path().string(), "cannot create the directory (" + ec.message() + "): give a writable --state-dir");
   const std::string text = calibrationToJson(c);
-  const fs::path temporary = file.string() + ".partial";
-  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) fail(temporary.string(), std::string("cannot write (") + std::strerror(errno) + "): give a writable --state-dir");
-  size_t written = 0;
-  while (written < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      fs::remove(temporary, ec);
-      fail(temporary.string(), "write failed (" + why + ")");
-    }
-    written += size_t(n);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    fs::remove(temporary, ec);
-    fail(temporary.string(), std::string("cannot flush to disk (") + std::strerror(errno) + ")");
-  }
-  fs::rename(temporary, file, ec);
-  if (ec) fail(file.string(), "cannot replace (" + ec.message() + ")");
-  syncPath(file.parent_path(), O_RDONLY | O_DIRECTORY);
+  if (const std::string error = writeFileAtomically(file, text); !error.empty())
+    throw CalibrationStoreError(error + ": give a writable --state-dir");
   return file;
 }
 
