@@ -1,8 +1,6 @@
 #include "output/open_frame_sink.h"
 
 #include <filesystem>
-#include <optional>
-#include <vector>
 
 #include "diminish/build_config.h"
 #include "output/file/file_sinks.h"
@@ -14,44 +12,6 @@
 namespace diminish::hal {
 
 namespace fs = std::filesystem;
-
-namespace {
-
-std::vector<std::string> splitColons(const std::string& s) {
-  std::vector<std::string> parts;
-  size_t start = 0;
-  for (;;) {
-    const size_t colon = s.find(':', start);
-    parts.push_back(s.substr(start, colon - start));
-    if (colon == std::string::npos) return parts;
-    start = colon + 1;
-  }
-}
-
-std::optional<KmsSinkOptions> parseKms(const std::string& spec, std::string& error) {
-  KmsSinkOptions o;
-  if (spec == "kms") return o;
-  const auto parts = splitColons(spec.substr(4));
-  if (parts.size() > 3) {
-    error = spec + ": expected kms[:CARD[:CONNECTOR[:WxH]]]";
-    return std::nullopt;
-  }
-  o.card = parts[0];
-  if (parts.size() > 1) o.connector = parts[1];
-  if (parts.size() > 2 && !parts[2].empty()) {
-    int w = 0, h = 0;
-    char extra = 0;
-    if (std::sscanf(parts[2].c_str(), "%dx%d%c", &w, &h, &extra) != 2 || w <= 0 || h <= 0) {
-      error = spec + ": the mode must be WxH, as 1920x1080";
-      return std::nullopt;
-    }
-    o.width = w;
-    o.height = h;
-  }
-  return o;
-}
-
-}  // namespace
 
 std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error) {
   error.clear();
@@ -96,9 +56,9 @@ std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& e
 #endif
   }
   if (spec == "kms" || spec.starts_with("kms:")) {
-    auto options = parseKms(spec, error);
-    if (!options) return nullptr;
-    return openKmsSink(*options, error);
+    KmsSinkOptions options;
+    if (!parseKmsSpec(spec, options, error)) return nullptr;
+    return openKmsSink(options, error);
   }
   error = "unknown output '" + spec + "': null, file:out.avi, file:dir/, v4l2-out:/dev/videoN, kms[:card[:connector[:WxH]]]";
   return nullptr;
