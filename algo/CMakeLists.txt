@@ -3,6 +3,7 @@ add_library(diminish_algo STATIC
   core/camera_intrinsics.cpp
   core/pose.cpp
   core/atomic_file.cpp
+  core/frame_range.cpp
   model/triangle_fans.cpp
   model/image_codec.cpp
   model/model_schema.cpp

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <sstream>
 
@@ -101,6 +102,27 @@ std::optional<cv::Size> parsePatternSize(const std::string& text) {
   } catch (const std::exception&) {
     return std::nullopt;
   }
+}
+
+Result<PatternSpec> parsePatternSpec(const std::string& text) {
+  const std::string usage =
+      "a pattern is KIND:COLUMNSxROWS:SPACING_MM (chessboard, charuco, circles, acircles; e.g. chessboard:9x6:25), got '" + text + "'";
+  const size_t first = text.find(':');
+  const size_t second = first == std::string::npos ? std::string::npos : text.find(':', first + 1);
+  if (second == std::string::npos) return Failure{usage};
+  const auto kind = patternKindFromName(text.substr(0, first));
+  const auto size = parsePatternSize(text.substr(first + 1, second - first - 1));
+  const std::string spacing_text = text.substr(second + 1);
+  char* end = nullptr;
+  const double spacing = spacing_text.empty() ? 0 : std::strtod(spacing_text.c_str(), &end);
+  if (!kind || !size || spacing_text.empty() || *end != '\0') return Failure{usage};
+  PatternSpec spec;
+  spec.kind = *kind;
+  spec.columns = size->width;
+  spec.rows = size->height;
+  spec.spacing_mm = spacing;
+  if (const std::string why = spec.validationError(); !why.empty()) return Failure{why};
+  return spec;
 }
 
 std::string PatternSpec::validationError() const {

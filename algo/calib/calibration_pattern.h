@@ -8,6 +8,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/result.h"
+
 namespace diminish::calib {
 
 enum class PatternKind {
@@ -43,6 +45,10 @@ struct PatternSpec {
 
 // Parses "9x6" into columns x rows; nullopt when it is not two positive integers.
 std::optional<cv::Size> parsePatternSize(const std::string& text);
+
+// Parses the one-string form "KIND:COLUMNSxROWS:SPACING_MM" ("chessboard:9x6:25") the daemon's
+// settings and commands use; the spec is validated (validationError) as well.
+Result<PatternSpec> parsePatternSpec(const std::string& text);
 
 struct PatternDetection {
   bool found = false;

@@ -1,42 +1,10 @@
-// A value, or the reason there is none. hal/ reports bad files and bad input this way: no
-// exception crosses the hal boundary (readers may throw internally, but catch it themselves).
+// hal/ reports bad files, bad input and device conditions as diminish::Result (algo/core/result.h):
+// no exception crosses the hal boundary (readers may throw internally, but catch it themselves).
 #pragma once
 
-#include <optional>
-#include <string>
-#include <utility>
+#include "core/result.h"
 
 namespace diminish::hal {
-
-// The error half of a Result: `return Failure{"cameras.txt:4: unknown camera model FOV"};`
-struct Failure {
-  std::string message;
-};
-
-template <typename T>
-class Result {
- public:
-  Result(T value) : value_(std::move(value)) {}
-  Result(Failure failure) : error_(std::move(failure.message)) {
-    if (error_.empty()) error_ = "unknown error";
-  }
-
-  bool ok() const { return value_.has_value(); }
-  explicit operator bool() const { return ok(); }
-  // Empty when ok().
-  const std::string& error() const { return error_; }
-
-  T& value() & { return *value_; }
-  const T& value() const& { return *value_; }
-  T&& value() && { return std::move(*value_); }
-  T* operator->() { return &*value_; }
-  const T* operator->() const { return &*value_; }
-  T& operator*() & { return *value_; }
-  const T& operator*() const& { return *value_; }
-
- private:
-  std::optional<T> value_;
-  std::string error_;
-};
-
+using diminish::Failure;
+using diminish::Result;
 }  // namespace diminish::hal

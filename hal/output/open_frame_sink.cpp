@@ -2,9 +2,9 @@
 
 #include <filesystem>
 
+#include "camera/v4l2/pixel_conversion.h"
 #include "diminish/build_config.h"
 #include "output/file/file_sinks.h"
-#include "output/kms/open_kms_sink.h"
 #if DIMINISH_HAVE_V4L2
 #include "output/v4l2/v4l2_output_sink.h"
 #endif
@@ -13,54 +13,70 @@ namespace diminish::hal {
 
 namespace fs = std::filesystem;
 
-std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error) {
-  error.clear();
-  if (spec == "null") return std::make_unique<NullSink>();
+Result<OutputSpec> parseOutputSpec(const std::string& spec) {
+  OutputSpec out;
+  if (spec == "null") return out;
   if (spec.starts_with("file:")) {
-    const std::string path = spec.substr(5);
-    if (path.empty()) {
-      error = "file: needs a path: file:out.avi or file:dir/";
-      return nullptr;
-    }
+    out.path = spec.substr(5);
+    if (out.path.empty()) return Failure{"file: needs a path: file:out.avi or file:dir/"};
     std::error_code ec;
-    if (path.back() == '/' || fs::is_directory(path, ec)) return ImageSequenceSink::open(path, error);
-    const std::string ext = fs::path(path).extension().string();
-    if (ext != ".avi" && ext != ".mkv" && ext != ".mp4" && ext != ".mov") {
-      error = path + ": a video file ends in .avi, .mkv, .mp4 or .mov; an image sequence folder ends in /";
-      return nullptr;
+    if (out.path.back() == '/' || fs::is_directory(out.path, ec)) {
+      out.kind = OutputSpec::Kind::ImageSequence;
+      return out;
     }
-    return std::make_unique<VideoFileSink>(path, 30.0);
+    const std::string ext = fs::path(out.path).extension().string();
+    if (ext != ".avi" && ext != ".mkv" && ext != ".mp4" && ext != ".mov")
+      return Failure{out.path + ": a video file ends in .avi, .mkv, .mp4 or .mov; an image sequence folder ends in /"};
+    out.kind = OutputSpec::Kind::VideoFile;
+    return out;
   }
   if (spec.starts_with("v4l2-out:")) {
-#if DIMINISH_HAVE_V4L2
-    V4l2OutputOptions o;
-    o.device = spec.substr(9);
+    out.kind = OutputSpec::Kind::V4l2Out;
+    out.path = spec.substr(9);
     // An optional trailing ":FORMAT" ("v4l2-out:/dev/video10:BGR24").
-    if (const size_t colon = o.device.rfind(':'); colon != std::string::npos) {
-      const auto format = pixelFormatFromName(o.device.substr(colon + 1));
-      if (!format) {
-        error = spec + ": unknown pixel format '" + o.device.substr(colon + 1) + "'";
-        return nullptr;
-      }
-      o.format = *format;
-      o.device.resize(colon);
+    if (const size_t colon = out.path.rfind(':'); colon != std::string::npos) {
+      out.pixel_format = out.path.substr(colon + 1);
+      out.path.resize(colon);
+      if (!pixelFormatFromName(out.pixel_format)) return Failure{spec + ": unknown pixel format '" + out.pixel_format + "'"};
     }
-    if (o.device.empty()) {
-      error = "v4l2-out: needs a device: v4l2-out:/dev/videoN";
-      return nullptr;
-    }
-    return openV4l2OutputSink(o, error);
-#else
-    error = "V4L2 output not built (configure with DIMINISH_WITH_V4L2=ON)";
-    return nullptr;
-#endif
+    if (out.path.empty()) return Failure{"v4l2-out: needs a device: v4l2-out:/dev/videoN"};
+    return out;
   }
   if (spec == "kms" || spec.starts_with("kms:")) {
-    KmsSinkOptions options;
-    if (!parseKmsSpec(spec, options, error)) return nullptr;
-    return openKmsSink(options, error);
+    out.kind = OutputSpec::Kind::Kms;
+    std::string error;
+    if (!parseKmsSpec(spec, out.kms, error)) return Failure{error};
+    return out;
   }
-  error = "unknown output '" + spec + "': null, file:out.avi, file:dir/, v4l2-out:/dev/videoN, kms[:card[:connector[:WxH]]]";
+  return Failure{"unknown output '" + spec + "': null, file:out.avi, file:dir/, v4l2-out:/dev/videoN, kms[:card[:connector[:WxH]]]"};
+}
+
+std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error, const OutputLimits& limits) {
+  error.clear();
+  Result<OutputSpec> parsed = parseOutputSpec(spec);
+  if (!parsed) {
+    error = parsed.error();
+    return nullptr;
+  }
+  const OutputSpec& o = *parsed;
+  switch (o.kind) {
+    case OutputSpec::Kind::Null: return std::make_unique<NullSink>();
+    case OutputSpec::Kind::ImageSequence: return ImageSequenceSink::open(o.path, error, "png", limits.max_file_bytes);
+    case OutputSpec::Kind::VideoFile: return std::make_unique<VideoFileSink>(o.path, 30.0, limits.max_file_bytes);
+    case OutputSpec::Kind::V4l2Out: {
+#if DIMINISH_HAVE_V4L2
+      V4l2OutputOptions v4l2;
+      v4l2.device = o.path;
+      if (!o.pixel_format.empty()) v4l2.format = *pixelFormatFromName(o.pixel_format);
+      return openV4l2OutputSink(v4l2, error);
+#else
+      error = "V4L2 output not built (configure with DIMINISH_WITH_V4L2=ON)";
+      return nullptr;
+#endif
+    }
+    case OutputSpec::Kind::Kms: return openKmsSink(o.kms, error);
+  }
+  error = "unknown output '" + spec + "'";
   return nullptr;
 }
 

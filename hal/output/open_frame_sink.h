@@ -1,16 +1,37 @@
 // An output from a spec string: "null", "file:out.avi" or "file:dir/" (an image sequence),
-// "v4l2-out:/dev/videoN", "kms" or "kms:card0[:connector[:WxH]]".
+// "v4l2-out:/dev/videoN[:FORMAT]", "kms" or "kms:card0[:connector[:WxH]]".
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
+#include "core/result.h"
 #include "output/frame_sink.h"
+#include "output/kms/open_kms_sink.h"
 
 namespace diminish::hal {
 
+// What a spec names, before anything is opened.
+struct OutputSpec {
+  enum class Kind { Null, VideoFile, ImageSequence, V4l2Out, Kms };
+  Kind kind = Kind::Null;
+  std::string path;          // VideoFile and ImageSequence: the file or folder; V4l2Out: the device
+  std::string pixel_format;  // V4l2Out: the format readers get ("BGR24"); empty: YUYV
+  KmsSinkOptions kms;
+};
+// The spec's syntax (a folder is a path ending in / or an existing directory). Refuses what
+// openFrameSink would, apart from a device that cannot be opened or a backend not built.
+Result<OutputSpec> parseOutputSpec(const std::string& spec);
+
+struct OutputLimits {
+  // A file output (video or image folder) stops writing once it has written this many bytes, so
+  // that an output left on cannot fill the disk; it then fails every write, saying so. 0: no limit.
+  uint64_t max_file_bytes = 0;
+};
+
 // Null and an error message that names the problem when the spec is malformed, the device
 // cannot be opened, or the build lacks the backend.
-std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error);
+std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error, const OutputLimits& limits = {});
 
 }  // namespace diminish::hal

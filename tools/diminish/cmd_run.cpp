@@ -24,6 +24,7 @@
 
 #include "calib/calibration_store.h"
 #include "camera/replay/open_replay_source.h"
+#include "core/frame_range.h"
 #include "diminish/calibration_lookup.h"
 #include "diminish/commands.h"
 #include "diminish/roi.h"
@@ -48,23 +49,12 @@ struct RunArgs {
   CameraChoice camera;  // --camera, --state-dir: whose stored calibration to use, and the model check
 };
 
-struct FrameRange {
-  int64_t begin = 0;
-  std::optional<int64_t> end;
-};
-
 FrameRange parseRange(const std::string& text, const std::string& what) {
-  const auto colon = text.find(':');
-  if (colon == std::string::npos) throw std::invalid_argument(what + " must be A:B (frame indices, B exclusive; B may be empty)");
-  FrameRange r;
-  try {
-    r.begin = colon == 0 ? 0 : std::stoll(text.substr(0, colon));
-    if (colon + 1 < text.size()) r.end = std::stoll(text.substr(colon + 1));
-  } catch (const std::exception&) {
-    throw std::invalid_argument(what + " must be A:B with integer frame indices, got '" + text + "'");
-  }
-  if (r.begin < 0 || (r.end && *r.end <= r.begin)) throw std::invalid_argument(what + " '" + text + "' is empty or negative");
-  return r;
+  if (text.find(':') == std::string::npos)
+    throw std::invalid_argument(what + " must be A:B (frame indices, B exclusive; B may be empty)");
+  Result<FrameRange> range = parseFrameRange(text);
+  if (!range) throw std::invalid_argument(what + ": " + range.error());
+  return *range;
 }
 
 hal::ReplaySourceOptions sourceOptions(const RunArgs& a, const FrameRange& range) {

@@ -10,9 +10,29 @@ namespace diminish::hal {
 
 namespace fs = std::filesystem;
 
-VideoFileSink::VideoFileSink(fs::path file, double fps) : file_(std::move(file)), fps_(fps > 0 ? fps : 30) {}
+namespace {
+
+std::string limitReached(const std::string& what, uint64_t max_bytes) {
+  return what + " reached its size limit of " + std::to_string(max_bytes >> 20) +
+         " MiB (daemon.output_max_mib); no further frames are written";
+}
+
+}  // namespace
+
+VideoFileSink::VideoFileSink(fs::path file, double fps, uint64_t max_bytes)
+    : file_(std::move(file)), fps_(fps > 0 ? fps : 30), max_bytes_(max_bytes) {}
 
 bool VideoFileSink::write(const ImageFrame& frame) {
+  if (full_) return false;
+  if (max_bytes_ > 0 && ++frames_ % 30 == 0) {
+    std::error_code ec;
+    if (const uintmax_t size = fs::file_size(file_, ec); !ec && size >= max_bytes_) {
+      full_ = true;
+      writer_.release();  // close the file properly: what was written stays playable
+      error_ = limitReached(file_.string(), max_bytes_);
+      return false;
+    }
+  }
   const cv::Mat& image = frame.image;
   if (image.empty() || image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3)) {
     error_ = "frames must be 8-bit grey or BGR";
@@ -43,8 +63,9 @@ bool VideoFileSink::write(const ImageFrame& frame) {
   return true;
 }
 
-std::unique_ptr<ImageSequenceSink> ImageSequenceSink::open(const fs::path& dir, std::string& error,
-                                                           std::string extension) {
+std::unique_ptr<ImageSequenceSink> ImageSequenceSink::open(const fs::path& given, std::string& error,
+                                                           std::string extension, uint64_t max_bytes) {
+  const fs::path dir = given.has_filename() ? given : given.parent_path();  // "out/" -> "out"
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) {
@@ -58,6 +79,7 @@ std::unique_ptr<ImageSequenceSink> ImageSequenceSink::open(const fs::path& dir, 
   std::unique_ptr<ImageSequenceSink> sink(new ImageSequenceSink());
   sink->dir_ = dir;
   sink->extension_ = std::move(extension);
+  sink->max_bytes_ = max_bytes;
   sink->index_ = std::fopen((dir / "rgb.txt").c_str(), "w");
   if (!sink->index_) {
     error = (dir / "rgb.txt").string() + ": cannot be written";
@@ -76,6 +98,10 @@ bool ImageSequenceSink::write(const ImageFrame& frame) {
     error_ = "frames must be 8-bit grey or BGR";
     return false;
   }
+  if (max_bytes_ > 0 && bytes_ >= max_bytes_) {
+    error_ = limitReached(dir_.string() + "/", max_bytes_);
+    return false;
+  }
   char name[32];
   std::snprintf(name, sizeof name, "%06" PRIu64 ".%s", count_, extension_.c_str());
   try {
@@ -87,6 +113,8 @@ bool ImageSequenceSink::write(const ImageFrame& frame) {
     error_ = (dir_ / name).string() + ": " + e.what();
     return false;
   }
+  std::error_code ec;
+  bytes_ += fs::file_size(dir_ / name, ec);
   int64_t ns = std::max<int64_t>(frame.timestamp_ns, 0);
   if (count_ > 0 && ns <= last_ns_) ns = last_ns_ + 1;
   last_ns_ = ns;

@@ -2,6 +2,7 @@
 // readers play back with its timestamps (a TUM-style rgb.txt beside the images).
 #pragma once
 
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -31,7 +32,8 @@ class NullSink final : public FrameSink {
 // Opened on the first frame, whose size and colour every later frame must keep.
 class VideoFileSink final : public FrameSink {
  public:
-  VideoFileSink(std::filesystem::path file, double fps);
+  // `max_bytes`: the file stops growing past about this size (checked every 30 frames); 0: no limit.
+  VideoFileSink(std::filesystem::path file, double fps, uint64_t max_bytes = 0);
   bool write(const ImageFrame& frame) override;
   std::string describe() const override { return "file:" + file_.string(); }
   std::string lastError() const override { return error_; }
@@ -39,6 +41,8 @@ class VideoFileSink final : public FrameSink {
  private:
   std::filesystem::path file_;
   double fps_;
+  uint64_t max_bytes_ = 0, frames_ = 0;
+  bool full_ = false;
   cv::VideoWriter writer_;
   cv::Size size_;
   cv::Mat colour_;  // grey frames become BGR here for a colour file
@@ -52,17 +56,20 @@ class VideoFileSink final : public FrameSink {
 class ImageSequenceSink final : public FrameSink {
  public:
   // Creates `dir` if needed; refuses one that already holds an rgb.txt (no silent overwrite).
+  // `max_bytes`: no image is written once the images written add up to this; 0: no limit.
   static std::unique_ptr<ImageSequenceSink> open(const std::filesystem::path& dir, std::string& error,
-                                                 std::string extension = "png");
+                                                 std::string extension = "png", uint64_t max_bytes = 0);
   ~ImageSequenceSink() override;
   bool write(const ImageFrame& frame) override;
   std::string describe() const override { return "file:" + dir_.string() + "/"; }
   std::string lastError() const override { return error_; }
   uint64_t frames() const { return count_; }
+  uint64_t bytesWritten() const { return bytes_; }
 
  private:
   ImageSequenceSink() = default;
-  std::filesystem::path dir_;
+  std::filesystem::path dir_;  // without a trailing separator
+  uint64_t max_bytes_ = 0, bytes_ = 0;
   std::string extension_;
   std::FILE* index_ = nullptr;
   uint64_t count_ = 0;

@@ -228,5 +228,22 @@ TEST(PatternSpecs, BadSpecsAreRefusedWithAReason) {
   EXPECT_FALSE(patternKindFromName("dots"));
 }
 
+TEST(PatternSpec, ParsesTheOneStringFormTheDaemonUses) {
+  const Result<PatternSpec> spec = parsePatternSpec("charuco:7x5:30");
+  ASSERT_TRUE(spec.ok()) << spec.error();
+  EXPECT_EQ(spec->kind, PatternKind::Charuco);
+  EXPECT_EQ(spec->columns, 7);
+  EXPECT_EQ(spec->rows, 5);
+  EXPECT_DOUBLE_EQ(spec->spacing_mm, 30);
+  for (const char* bad : {"hexagon", "hexagons:9x6:25", "chessboard:9x6", "chessboard:9x:25", "chessboard:9x6:", "chessboard:9x6:25mm",
+                          "chessboard:0x6:25"}) {
+    const Result<PatternSpec> r = parsePatternSpec(bad);
+    EXPECT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().find("KIND:COLUMNSxROWS:SPACING_MM"), std::string::npos) << bad << ": " << r.error();
+  }
+  // Well formed but unusable: the spec's own validation says why.
+  EXPECT_NE(parsePatternSpec("chessboard:9x6:-3").error().find("positive"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace diminish::calib

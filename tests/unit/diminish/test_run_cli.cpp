@@ -86,7 +86,7 @@ TEST(RunCli, BadArgumentsGetAClearErrorAndNoOutput) {
       {"run " + kDemo + " --paste-box 1,2,3 -o " + scratch("b").string(), "expected 4 comma-separated numbers"},
       {"run " + kDemo + " --roi-pixel x,y -o " + scratch("c").string(), "'x' is not a number"},
       {"run " + kCube + " --intrinsics " + kIntrinsics + " --capture 9:3 --cylinder 0,0,0,1,1 -o " + scratch("d").string(),
-       "--capture '9:3' is empty"},
+       "--capture: the range '9:3' is empty"},
       {"run /nonexistent/sequence --intrinsics " + kIntrinsics + " --cylinder 0,0,0,1,1 -o " + scratch("e").string(), "/nonexistent"},
       {"run " + kCube + " --capture 0:56 --cylinder 0,0,0,1,1 -o " + scratch("f").string(), "no camera intrinsics"},
   };

@@ -72,6 +72,51 @@ TEST(FrameSinkSpec, RefusesWhatItCannotOpen) {
   EXPECT_THAT(error, HasSubstr("/dev/diminish-no-such-output"));
 }
 
+TEST(FrameSinkSpec, ParsesWithoutOpening) {
+  const auto folder = parseOutputSpec("file:out/");
+  ASSERT_TRUE(folder.ok());
+  EXPECT_EQ(folder->kind, OutputSpec::Kind::ImageSequence);
+  const auto video = parseOutputSpec("file:/no/such/dir/out.mkv");
+  ASSERT_TRUE(video.ok()) << "no file is touched: " << video.error();
+  EXPECT_EQ(video->kind, OutputSpec::Kind::VideoFile);
+  const auto v4l2 = parseOutputSpec("v4l2-out:/dev/video10:BGR24");
+  ASSERT_TRUE(v4l2.ok()) << v4l2.error();
+  EXPECT_EQ(v4l2->path, "/dev/video10");
+  EXPECT_EQ(v4l2->pixel_format, "BGR24");
+  const auto kms = parseOutputSpec("kms:card0:Virtual-1:640x480");
+  ASSERT_TRUE(kms.ok()) << kms.error();
+  EXPECT_EQ(kms->kms.width, 640);
+  EXPECT_NE(parseOutputSpec("ftp://x").error().find("unknown output 'ftp://x'"), std::string::npos);
+  EXPECT_NE(parseOutputSpec("v4l2-out:/dev/video3:H264").error().find("unknown pixel format"), std::string::npos);
+}
+
+// An image folder left writing stops at its byte limit, says so, and stays readable.
+TEST(ImageSequenceSink, StopsAtItsSizeLimit) {
+  TempDir tmp;
+  std::string error;
+  OutputLimits limits;
+  limits.max_file_bytes = 200'000;
+  auto sink = openFrameSink("file:" + (tmp / "seq").string() + "/", error, limits);
+  ASSERT_TRUE(sink) << error;
+  EXPECT_EQ(sink->describe(), "file:" + (tmp / "seq").string() + "/");
+  cv::Mat noise(240, 320, CV_8UC3);
+  cv::randu(noise, 0, 255);  // incompressible: about 230 kB a PNG
+  ImageFrame frame;
+  frame.image = noise;
+  EXPECT_TRUE(sink->write(frame)) << sink->lastError();
+  EXPECT_FALSE(sink->write(frame));
+  EXPECT_THAT(sink->lastError(), HasSubstr("reached its size limit"));
+  EXPECT_FALSE(sink->write(frame));
+  sink.reset();
+  EXPECT_TRUE(fs::exists(tmp / "seq" / "000000.png"));
+  EXPECT_FALSE(fs::exists(tmp / "seq" / "000001.png"));
+  ReplaySourceOptions options;
+  options.replay.pacing = Pacing::Fast;
+  auto back = openReplaySource((tmp / "seq").string(), options);
+  ASSERT_TRUE(back) << back.error();
+  EXPECT_EQ(readAll(**back).size(), 1u);
+}
+
 TEST(ImageSequenceSink, WritesASequenceTheReplayReadsBackWithItsTimes) {
   const fs::path cube = vispImages("cube");
   DIMINISH_SKIP_WITHOUT(cube);
