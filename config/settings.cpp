@@ -328,6 +328,8 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> std::string& { return s.daemon.replay_range; }),
       textOption("daemon.output", "Where output frames go: null, file:out.avi, file:dir/, v4l2-out:/dev/videoN, kms[:card0[:connector[:WxH]]]",
                 [](Settings& s) -> std::string& { return s.daemon.output; }),
+      intOption("daemon.output_max_mib", "A file output (video or image folder) stops writing once it holds this many MiB, so that it cannot fill the disk", 1, 1048576,
+                [](Settings& s) -> int& { return s.daemon.output_max_mib; }),
       textOption("daemon.button_chip", "GPIO chip of the buttons and the LED (gpiochipN, /dev/gpiochipN or a chip label)",
                 [](Settings& s) -> std::string& { return s.daemon.button_chip; }),
       textOption("daemon.button_a", "GPIO line (name or offset) of button A; empty: none",
@@ -374,7 +376,7 @@ std::string where(const std::string& file, const toml::source_region& region) {
 }
 
 // toml++ tables iterate in key order; problems are reported in file order.
-void applyTable(Settings& settings, const toml::table& root, const std::string& file,
+void applyTable(Settings& settings, const toml::table& root, const std::string& file, const std::vector<OptionCheck>& checks,
                 std::vector<std::string>& all_problems) {
   std::vector<std::pair<toml::source_position, std::string>> problems;
   const auto report = [&](const toml::node& node, const std::string& what) {
@@ -394,7 +396,11 @@ void applyTable(Settings& settings, const toml::table& root, const std::string& 
         report(node, "unknown option '" + key + "'");
         continue;
       }
-      const std::string why = option->assign(settings, node);
+      std::string why = option->assign(settings, node);
+      if (why.empty() && node.is_string())
+        for (const OptionCheck& check : checks)
+          if (check.key == key && why.empty())
+            if (const std::string refused = check.why(*node.value<std::string>()); !refused.empty()) why = "is not usable: " + refused;
       if (!why.empty()) report(node, "'" + key + "' " + why);
     }
   }
@@ -414,13 +420,15 @@ SettingsError::SettingsError(std::vector<std::string> problems)
       }()),
       problems_(std::move(problems)) {}
 
-Settings loadSettings(const std::string& path, const std::vector<std::string>& overrides) {
+Settings loadSettings(const std::string& path, const std::vector<std::string>& overrides, const std::vector<OptionCheck>& checks) {
+  for (const OptionCheck& check : checks)
+    if (!findOption(check.key)) throw std::logic_error("a check for an unknown option '" + check.key + "'");
   Settings settings;
   std::vector<std::string> problems;
   if (!path.empty()) {
     try {
       const toml::table root = toml::parse_file(path);
-      applyTable(settings, root, path, problems);
+      applyTable(settings, root, path, checks, problems);
     } catch (const toml::parse_error& e) {
       problems.push_back(where(path, e.source()) + ": " + std::string(e.description()));
     }
@@ -441,7 +449,7 @@ Settings loadSettings(const std::string& path, const std::vector<std::string>& o
       parsed = toml::table{{"v", value}};  // a bare word: take it as a string
     }
     toml::table root{{key.substr(0, dot), toml::table{{key.substr(dot + 1), *parsed.get("v")}}}};
-    applyTable(settings, root, "override '" + item + "'", problems);
+    applyTable(settings, root, "override '" + item + "'", checks, problems);
   }
   if (!problems.empty()) throw SettingsError(std::move(problems));
   return settings;

@@ -2,6 +2,7 @@
 // a TOML file (config/diminish.toml is the documented default) plus command-line overrides.
 #pragma once
 
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -83,6 +84,7 @@ struct DaemonConfig {
   bool replay_loop = true;         // live replays start again after their last frame
   std::string replay_range;        // "A:B": the frames of a replay to play (B exclusive, may be empty)
   std::string output = "null";     // frame sink spec (hal/output/open_frame_sink.h)
+  int output_max_mib = 1024;       // a file output (video or image folder) stops writing past this
   std::string button_chip = "gpiochip0";
   std::string button_a, button_b, led;  // GPIO line names or offsets; empty: none
   int long_press_ms = 1000;
@@ -113,9 +115,19 @@ class SettingsError : public std::runtime_error {
   std::vector<std::string> problems_;
 };
 
+// A check of a text option's value that needs more than the schema knows (a spec that hal/ parses,
+// a pattern that algo/calib parses): the program that uses the option passes it to loadSettings,
+// and a value it refuses is reported with file:line like any other bad value.
+struct OptionCheck {
+  std::string key;                                           // "section.name" of a text option
+  std::function<std::string(const std::string& value)> why;  // empty when the value is good
+};
+
 // Reads `path` (empty: defaults only) then applies overrides of the form "section.key=value"
-// (value in TOML syntax; a bare word is taken as a string). Unknown keys and wrong types are errors.
-Settings loadSettings(const std::string& path, const std::vector<std::string>& overrides = {});
+// (value in TOML syntax; a bare word is taken as a string). Unknown keys, wrong types and values
+// that one of `checks` refuses are errors.
+Settings loadSettings(const std::string& path, const std::vector<std::string>& overrides = {},
+                      const std::vector<OptionCheck>& checks = {});
 
 // The effective settings as TOML, each option preceded by its documentation.
 std::string printSettings(const Settings& settings);

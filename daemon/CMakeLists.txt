@@ -32,6 +32,7 @@ add_library(diminish_daemon STATIC
   engine.cpp
   daemon.cpp
   state_dir.cpp
+  option_checks.cpp
   protocol_json.cpp
   systemd_notify.cpp
 )

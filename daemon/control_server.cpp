@@ -161,25 +161,31 @@ void ControlServer::onClient(uint64_t id, uint32_t events) {
       if (n > 0) {
         client.in.append(buffer, size_t(n));
         size_t start = 0;
+        bool too_long = false;
         while (true) {
           const size_t newline = client.in.find('\n', start);
+          // A line over the limit, complete or not, ends the connection: the lines behind it in
+          // the same write are never taken for requests (their framing can no longer be trusted).
+          if ((newline == std::string::npos ? client.in.size() : newline) - start > limits_.max_line_bytes) {
+            too_long = true;
+            break;
+          }
           if (newline == std::string::npos) break;
-          std::string line = client.in.substr(start, newline - start);
+          const std::string line = client.in.substr(start, newline - start);
           start = newline + 1;
-          if (line.size() > limits_.max_line_bytes) break;  // handled below
           handleLine(id, client, line);
           if (clients_.find(id) == clients_.end() || client.closing) return;
         }
-        client.in.erase(0, start);
-        const size_t pending_line = client.in.find('\n');
-        if ((pending_line == std::string::npos ? client.in.size() : pending_line) > limits_.max_line_bytes) {
+        if (too_long) {
           send(id, {{"id", nullptr}, {"ok", false},
                     {"error", "request line longer than " + std::to_string(limits_.max_line_bytes) + " bytes; closing"}});
+          if (clients_.find(id) == clients_.end()) return;
           client.in.clear();
           client.closing = true;
           flush(id, client);
           return;
         }
+        client.in.erase(0, start);
         continue;
       }
       if (n == 0) {
@@ -199,7 +205,7 @@ void ControlServer::handleLine(uint64_t id, Client& client, const std::string& l
   json request;
   try {
     request = json::parse(line);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e999
     send(id, {{"id", nullptr}, {"ok", false}, {"error", std::string("malformed JSON: ") + e.what()}});
     return;
   }
@@ -219,7 +225,14 @@ void ControlServer::handleLine(uint64_t id, Client& client, const std::string& l
     return;
   }
   ++client.pending;
-  handler_(id, client.peer, request_id, request);
+  // Whatever one request throws is that request's error; it never reaches the event loop.
+  try {
+    handler_(id, client.peer, request_id, request);
+  } catch (const std::exception& e) {
+    replyError(id, request_id, request["cmd"].get<std::string>() + ": " + e.what());
+  } catch (...) {
+    replyError(id, request_id, request["cmd"].get<std::string>() + ": internal error");
+  }
 }
 
 void ControlServer::reply(uint64_t id, const json& message) {

@@ -17,8 +17,10 @@
 
 #include "calib/calibration_store.h"
 #include "core/atomic_file.h"
+#include "core/frame_range.h"
 #include "diminish/build_config.h"
 #include "diminish/roi.h"
+#include "diminish/scene_up.h"
 #include "diminishd_build.h"
 #include "model/model_store.h"
 #include "option_mapping.h"
@@ -61,22 +63,10 @@ namespace {
 
 constexpr int kProtocolVersion = 1;
 
-void log(const std::string& line) { std::cerr << "diminishd: " << line << "\n"; }
+// Why a step replay processes nothing more, said wherever that shows (status, diminish on, roi place).
+constexpr const char* kSourceEnded = "the replayed source has ended: no frames to process (`diminishctl replay [A:B]` plays it again)";
 
-std::optional<std::pair<int64_t, std::optional<int64_t>>> parseRange(const std::string& text) {
-  if (text.empty()) return std::pair<int64_t, std::optional<int64_t>>{0, std::nullopt};
-  const auto colon = text.find(':');
-  if (colon == std::string::npos) return std::nullopt;
-  try {
-    const int64_t begin = colon == 0 ? 0 : std::stoll(text.substr(0, colon));
-    std::optional<int64_t> end;
-    if (colon + 1 < text.size()) end = std::stoll(text.substr(colon + 1));
-    if (begin < 0 || (end && *end <= begin)) return std::nullopt;
-    return std::pair{begin, end};
-  } catch (const std::exception&) {
-    return std::nullopt;
-  }
-}
+void log(const std::string& line) { std::cerr << "diminishd: " << line << "\n"; }
 
 // Commands anyone who may connect can run; the others change state.
 bool readOnly(const std::string& cmd) {
@@ -103,6 +93,15 @@ double numberField(const json& request, const char* key, std::optional<double> f
   const double v = request[key].get<double>();
   if (!std::isfinite(v)) throw std::invalid_argument(std::string("'") + key + "' must be finite");
   return v;
+}
+// A list index: a non-negative integer below `size` (any JSON integer is answered, 2^64-1 too).
+size_t indexField(const json& request, const char* key, size_t size) {
+  if (!request.contains(key)) return 0;
+  const json& value = request[key];
+  if (!value.is_number_integer()) throw std::invalid_argument(std::string("'") + key + "' must be an integer");
+  const bool in_range = value.is_number_unsigned() ? value.get<uint64_t>() < size : value.get<int64_t>() >= 0 && uint64_t(value.get<int64_t>()) < size;
+  if (!in_range) throw std::invalid_argument("no ROI " + value.dump() + " (there are " + std::to_string(size) + ")");
+  return value.is_number_unsigned() ? size_t(value.get<uint64_t>()) : size_t(value.get<int64_t>());
 }
 bool flagField(const json& request, const char* key, bool fallback) {
   if (!request.contains(key)) return fallback;
@@ -168,7 +167,11 @@ void Daemon::setDegraded(const std::string& condition, bool active, const std::s
   publishStatus();
 }
 
-void Daemon::event(json e) { server_->broadcast(e); }
+// Conditions found before the control socket exists (a state directory that cannot be made) are
+// kept in degraded_ and reported by status later; there is nobody to send an event to yet.
+void Daemon::event(json e) {
+  if (server_) server_->broadcast(e);
+}
 
 void Daemon::publishStatus() {
   std::string line = toString(mode_);
@@ -176,6 +179,7 @@ void Daemon::publishStatus() {
     line += " (model " + (model_name_.empty() ? std::string("unsaved") : model_name_) + ")";
   if (pipeline_state_) line += std::string(", ") + toString(*pipeline_state_);
   for (const auto& [condition, reason] : degraded_) line += ", " + condition;
+  if (source_ended_) line += ", source ended";
   if (line == last_status_line_ || !ready_sent_) return;
   last_status_line_ = line;
   notifySystemd("STATUS=" + line);
@@ -203,6 +207,7 @@ json Daemon::status() const {
                  {"frames_read", engine_->framesRead()},
                  {"frames_processed", engine_->framesProcessed()},
                  {"frames_dropped", engine_->framesDropped()},
+                 {"frames_skipped", engine_->framesSkipped()},
                  {"last_frame_ms", engine_->lastFrameMs()}};
   if (const auto k = engine_->camera()) source["calibration"] = {{"width", k->width}, {"height", k->height}, {"fx", k->fx}};
   json s = {{"state", toString(mode_)},
@@ -226,7 +231,28 @@ json Daemon::status() const {
   if (mode_ == Mode::Diminishing)
     s["diminish"] = {{"pipeline_state", pipeline_state_ ? toString(*pipeline_state_) : "starting"},
                      {"frames_diminished", engine_->framesDiminished()}};
+  if (source_ended_) s["note"] = kSourceEnded;
   return s;
+}
+
+void Daemon::useModel(std::shared_ptr<const TexturedModel> model, const std::string& name) {
+  model_ = std::move(model);
+  model_name_ = name;
+  roi_bounds_ = roiBoundsOf(*model_);
+  engine_->setModel(model_);
+}
+
+// ROIs from a file (the state file, a model's own): those that fail validation are left out, with
+// a log line each, and the others kept.
+std::vector<CylinderRoi> Daemon::usableRois(const std::vector<CylinderRoi>& rois, const std::string& from) const {
+  std::vector<CylinderRoi> usable;
+  for (size_t i = 0; i < rois.size(); ++i) {
+    if (const std::string why = roiBoundsError(rois[i], roi_bounds_); !why.empty())
+      log("ROI " + std::to_string(i) + " of " + from + " left out: " + why);
+    else
+      usable.push_back(rois[i]);
+  }
+  return usable;
 }
 
 void Daemon::setRois(std::vector<CylinderRoi> rois) {
@@ -270,8 +296,11 @@ void Daemon::onSource(const SourceReport& report) {
       log("camera: " + report.message);
       event({{"type", "source"}, {"event", "ended"}, {"message", report.message}});
       // A replay that ends while capturing ends the capture (a step replay is made for it).
-      if (mode_ == Mode::Capturing)
+      if (mode_ == Mode::Capturing) {
         stopCapture({[](json) {}, [](const std::string& e) { log("capture at the end of the replay: " + e); }});
+        capture_ended_by_source_ = true;
+      }
+      publishStatus();
       break;
     case SourceReport::Kind::Error:
       log("camera: " + report.message);
@@ -363,22 +392,11 @@ void Daemon::calibrate(const json& r, Reply reply) {
   if (action == "start") {
     if (mode_ != Mode::Idle && mode_ != Mode::Ready) return reply.error(std::string("busy: ") + toString(mode_));
     if (!source_open_) return reply.error("no camera");
-    const std::string spec = stringField(r, "pattern", false, "chessboard:9x6:25");
-    const auto first = spec.find(':'), second = spec.find(':', first == std::string::npos ? first : first + 1);
+    const Result<calib::PatternSpec> pattern =
+        calib::parsePatternSpec(stringField(r, "pattern", false, settings_.daemon.calibration_pattern));
+    if (!pattern) throw std::invalid_argument("'pattern': " + pattern.error());
     calib::SessionOptions options;
-    const auto kind = calib::patternKindFromName(spec.substr(0, first));
-    const auto size = first == std::string::npos ? std::nullopt
-                                                 : calib::parsePatternSize(spec.substr(first + 1, second - first - 1));
-    char* end = nullptr;
-    const double spacing = second == std::string::npos ? 0 : std::strtod(spec.c_str() + second + 1, &end);
-    if (!kind || !size || spacing <= 0 || !end || *end != '\0')
-      throw std::invalid_argument("'pattern' is KIND:COLUMNSxROWS:SPACING_MM (chessboard, charuco, circles, acircles), got '" +
-                                  spec + "'");
-    options.pattern.kind = *kind;
-    options.pattern.columns = size->width;
-    options.pattern.rows = size->height;
-    options.pattern.spacing_mm = spacing;
-    if (const std::string why = options.pattern.validationError(); !why.empty()) throw std::invalid_argument(why);
+    options.pattern = *pattern;
     engine_->startCalibration(options, [this, reply, options](std::string error) {
       if (!error.empty()) return reply.error(error);
       calibration_pattern_ = options.pattern.describe();
@@ -443,7 +461,7 @@ void Daemon::startCapture(Reply reply) {
   if (mode_ == Mode::Capturing || mode_ == Mode::Building) return reply.error(std::string("already ") + toString(mode_));
   if (mode_ == Mode::Calibrating) return reply.error("calibrating: stop or cancel the calibration first");
   if (!source_open_) return reply.error("no camera: " + (degraded_.count("no-camera") ? degraded_["no-camera"] : std::string("not open yet")));
-  if (source_ended_) return reply.error("the replayed sequence has ended (restart the daemon to replay it again)");
+  if (source_ended_) return reply.error(std::string(kSourceEnded));
   if (mode_ == Mode::Diminishing) engine_->setMode(EngineMode::Passthrough);
   engine_->startCapture([this, reply](std::string error) {
     if (!error.empty()) {
@@ -451,6 +469,7 @@ void Daemon::startCapture(Reply reply) {
       return reply.error(error);
     }
     capture_.reset();
+    capture_ended_by_source_ = false;
     capture_phase_.clear();
     engine_->setMode(EngineMode::Capture);
     setMode(Mode::Capturing);
@@ -459,6 +478,8 @@ void Daemon::startCapture(Reply reply) {
 }
 
 void Daemon::stopCapture(Reply reply) {
+  if (mode_ != Mode::Capturing && capture_ended_by_source_)
+    return reply.error("not capturing: the capture ended with the replayed sequence, which built the model");
   if (mode_ != Mode::Capturing) return reply.error("not capturing");
   setMode(Mode::Building);
   engine_->setMode(EngineMode::Passthrough);
@@ -483,6 +504,8 @@ void Daemon::stopCapture(Reply reply) {
         model = std::make_shared<TexturedModel>(session->model());
         model->metadata.scale_convention = "median-depth";
         if (camera) model->metadata.calibration = *camera;
+        // The up axis ROIs rise along (roi.set without an axis), saved with the model.
+        if (!model->scene_up) model->scene_up = estimateSceneUp(*model);
         message = summary.message;
       } catch (const std::exception& e) {
         error = e.what();
@@ -493,9 +516,7 @@ void Daemon::stopCapture(Reply reply) {
           setMode(model_ ? Mode::Ready : Mode::Idle);
           return reply.error("building the model: " + error);
         }
-        model_ = model;
-        model_name_.clear();  // built, not saved yet
-        engine_->setModel(model_);
+        useModel(model, "");  // built, not saved yet
         rois_.clear();  // a new model has its own coordinates
         engine_->setRois(rois_);
         log("capture: model built: " + message);
@@ -530,7 +551,7 @@ void Daemon::setDiminish(bool on, Reply reply) {
     tracked_since_on_ = false;
     engine_->setMode(EngineMode::Diminish);
     setMode(Mode::Diminishing);
-    return reply.ok(json::object());
+    return reply.ok(source_ended_ ? json{{"note", kSourceEnded}} : json::object());
   }
   if (mode_ != Mode::Diminishing) return reply.ok({{"already", true}});
   engine_->setMode(EngineMode::Passthrough);
@@ -542,7 +563,9 @@ void Daemon::placeRoi(cv::Point2f pixel, double radius_px, double height_px, boo
   if (!model_) return reply.error("no model");
   engine_->placeRoi(pixel, radius_px, height_px,
                     [this, append, reply](std::optional<CylinderRoi> roi, std::string error, std::optional<Eigen::Vector3d>) {
-                      if (!roi) return reply.error(error);
+                      if (!roi) return reply.error(source_ended_ ? error + " (" + kSourceEnded + ")" : error);
+                      if (const std::string why = roiBoundsError(*roi, roi_bounds_); !why.empty())
+                        return reply.error("the ROI placed there is not usable: " + why);
                       std::vector<CylinderRoi> rois = append ? rois_ : std::vector<CylinderRoi>{};
                       rois.push_back(*roi);
                       setRois(rois);
@@ -628,16 +651,15 @@ void Daemon::loadModel(const std::string& name, std::optional<std::vector<Cylind
       OpenOptions open;
       open.read_only = true;
       model = std::make_shared<TexturedModel>(ModelStore::open(path.string(), open).load());
+      if (!model->scene_up) model->scene_up = estimateSceneUp(*model);  // older models: estimated, not stored
     } catch (const std::exception& e) {
       error = e.what();
     }
     loop_.post([this, model, name, error, rois, reply] {
       if (!model) return reply.error("loading '" + name + "': " + error);
       if (mode_ == Mode::Capturing || mode_ == Mode::Building) return reply.error(std::string("busy: ") + toString(mode_));
-      model_ = model;
-      model_name_ = name;
-      engine_->setModel(model_);
-      setRois(rois ? *rois : model->rois);
+      useModel(model, name);
+      setRois(usableRois(rois ? *rois : model->rois, "'" + name + "'"));
       log("model '" + name + "' loaded: " + std::to_string(model->keyframes.size()) + " keyframes, " +
           std::to_string(model->vertices.size()) + " vertices");
       event({{"type", "model"}, {"event", "loaded"}, {"name", name}});
@@ -701,6 +723,18 @@ void Daemon::modelInfo(const std::string& requested, Reply reply) {
       reply.ok(data);
     });
   });
+}
+
+void Daemon::replaySource(const std::string& range_text, Reply reply) {
+  if (!engine_->isReplay()) return reply.error("the source is a live camera; only a replayed sequence can be played again");
+  const Result<FrameRange> range = parseFrameRange(range_text);
+  if (!range) throw std::invalid_argument("'range': " + range.error());
+  engine_->replay(*range);
+  source_ended_ = false;  // now, not when the capture thread has reopened it: a `wait ended` right after must wait
+  log("replaying " + settings_.daemon.source + (range_text.empty() ? "" : " frames " + range_text));
+  event({{"type", "source"}, {"event", "replay"}, {"range", range_text}});
+  publishStatus();
+  reply.ok({{"range", range_text}, {"mode", settings_.daemon.replay_mode}});
 }
 
 void Daemon::runAction(const std::string& action) {
@@ -802,23 +836,25 @@ void Daemon::dispatch(const std::string& cmd, const json& r, Reply reply, uint64
         item["axis"] = {model_->scene_up->x(), model_->scene_up->y(), model_->scene_up->z()};
       }
       rois.push_back(roiFromJson(item));
+      if (const std::string why = roiBoundsError(rois.back(), roi_bounds_); !why.empty())
+        return reply.error("ROIs not changed: ROI " + std::to_string(rois.size() - 1) + ": " + why);
     }
     setRois(rois);
     return reply.ok({{"count", rois_.size()}});
   }
   if (cmd == "roi.adjust") {
-    const double index = numberField(r, "index", 0);
-    if (index < 0 || index >= double(rois_.size()) || index != std::floor(index))
-      return reply.error("no ROI " + std::to_string(int64_t(index)) + " (there are " + std::to_string(rois_.size()) + ")");
+    const size_t index = indexField(r, "index", rois_.size());
     RoiAdjustment adjustment;
     if (r.contains("move")) adjustment.move = vectorFromJson(r["move"], "'move'");
     if (r.contains("tilt")) adjustment.tilt = vectorFromJson(r["tilt"], "'tilt'");
     adjustment.radius_delta = numberField(r, "radius_delta", 0);
     adjustment.height_delta = numberField(r, "height_delta", 0);
     std::vector<CylinderRoi> rois = rois_;
-    rois[size_t(index)] = adjustRoi(rois[size_t(index)], adjustment);
+    rois[index] = adjustRoi(rois[index], adjustment);
+    if (const std::string why = roiBoundsError(rois[index], roi_bounds_); !why.empty())
+      return reply.error("ROI " + std::to_string(index) + " not changed: " + why);
     setRois(rois);
-    return reply.ok({{"roi", roiToJson(rois_[size_t(index)])}});
+    return reply.ok({{"roi", roiToJson(rois_[index])}});
   }
   if (cmd == "roi.clear") {
     setRois({});
@@ -849,6 +885,7 @@ void Daemon::dispatch(const std::string& cmd, const json& r, Reply reply, uint64
     return reply.error("unknown option '" + key + "'");
   }
   if (cmd == "calibrate") return calibrate(r, reply);
+  if (cmd == "source.replay") return replaySource(stringField(r, "range", false, settings_.daemon.replay_range), reply);
   reply.error("unknown command '" + cmd + "'");
 }
 
@@ -993,14 +1030,15 @@ int Daemon::run() {
   engine.fps = c.fps;
   engine.step = c.replay_mode == "step";
   engine.loop = c.replay_loop;
-  const auto range = parseRange(c.replay_range);
+  const Result<FrameRange> range = parseFrameRange(c.replay_range);  // checked when the settings loaded
   if (!range) {
-    log("daemon.replay_range: expected A:B (frame indices, B exclusive), got '" + c.replay_range + "'");
-    return 1;
+    log("daemon.replay_range: " + range.error());
+    return 2;
   }
-  engine.range_begin = range->first;
-  engine.range_end = range->second;
+  engine.range_begin = range->begin;
+  engine.range_end = range->end;
   engine.output = c.output;
+  engine.output_max_bytes = uint64_t(c.output_max_mib) << 20;
   engine.gpu = settings_.gpu;
   engine.capture = settings_.capture;
   engine.diminish = diminishOptionsFrom(settings_);
@@ -1011,9 +1049,9 @@ int Daemon::run() {
   openButtons();
 
   // Reload the last active model and its ROIs.
-  std::string state_error;
-  const auto saved = state_dir_.readState(state_error);
-  if (!state_error.empty()) log("state file: " + state_error + " (starting without it)");
+  std::vector<std::string> state_problems;
+  const auto saved = state_dir_.readState(state_problems);
+  for (const std::string& problem : state_problems) log("state file: " + problem);
   const std::string model = saved && !saved->model.empty() ? saved->model : c.model;
   if (!model.empty())
     loadModel(model, saved && saved->model == model ? std::optional(saved->rois) : std::nullopt,

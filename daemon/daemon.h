@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "control_server.h"
+#include "diminish/roi.h"
 #include "engine.h"
 #include "event_loop.h"
 #include "settings.h"
@@ -77,10 +78,13 @@ class Daemon final : public EngineListener {
   void deleteModel(const std::string& name, Reply reply);
   void modelInfo(const std::string& name, Reply reply);
   void calibrate(const nlohmann::json& request, Reply reply);
+  void replaySource(const std::string& range, Reply reply);
   void runAction(const std::string& action);
 
   void setMode(Mode mode);
   void setDegraded(const std::string& condition, bool active, const std::string& reason = {});
+  void useModel(std::shared_ptr<const TexturedModel> model, const std::string& name);
+  std::vector<CylinderRoi> usableRois(const std::vector<CylinderRoi>& rois, const std::string& from) const;
   void setRois(std::vector<CylinderRoi> rois);
   void persistState();
   void publishStatus();
@@ -111,12 +115,14 @@ class Daemon final : public EngineListener {
   std::shared_ptr<const TexturedModel> model_;
   std::string model_name_;                       // empty: none, or built and not saved yet
   std::vector<CylinderRoi> rois_;
+  RoiBounds roi_bounds_;                         // where the model's ROIs may be (diminish/roi.h)
   std::optional<CaptureReport> capture_;
   std::string capture_phase_;
   std::optional<DiminishState> pipeline_state_;
   std::optional<calib::CalibrationProgress> calibration_;
   std::string calibration_pattern_;
   bool tracked_since_on_ = false;
+  bool capture_ended_by_source_ = false;  // the last capture was stopped by the end of a step replay
   bool source_open_ = false, source_ended_ = false, gpu_available_ = false, gpu_known_ = false;
   std::string source_description_, gpu_description_;
   bool ready_sent_ = false;

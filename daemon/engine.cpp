@@ -34,9 +34,11 @@ class NullSink final : public hal::FrameSink {
   std::string describe() const override { return "null"; }
 };
 
-std::unique_ptr<hal::FrameSink> openSink(const std::string& spec, std::string& error) {
+std::unique_ptr<hal::FrameSink> openSink(const std::string& spec, uint64_t max_file_bytes, std::string& error) {
 #if DIMINISHD_HAVE_OUTPUT_FACTORY
-  return hal::openFrameSink(spec, error);
+  hal::OutputLimits limits;
+  limits.max_file_bytes = max_file_bytes;
+  return hal::openFrameSink(spec, error, limits);
 #else
   if (spec == "null") return std::make_unique<NullSink>();
   error = "output '" + spec + "': this build has only the null output (hal/output has no factory yet)";
@@ -81,7 +83,10 @@ void Engine::start() {
 }
 
 void Engine::stop() {
-  quit_ = true;
+  {
+    std::lock_guard lock(wanted_mutex_);  // under the mutex: the capture thread cannot miss it
+    quit_ = true;
+  }
   wanted_cv_.notify_all();
   slot_.close();
   if (capture_thread_.joinable()) capture_thread_.join();
@@ -155,7 +160,7 @@ std::unique_ptr<hal::CameraSource> Engine::openSource(std::string& error) {
 
 bool Engine::waitForWanted() {
   std::unique_lock lock(wanted_mutex_);
-  wanted_cv_.wait(lock, [this] { return quit_ || frames_wanted_; });
+  wanted_cv_.wait(lock, [this] { return quit_ || frames_wanted_ || replay_request_; });
   return !quit_;
 }
 
@@ -170,9 +175,22 @@ void Engine::captureLoop() {
   };
   const auto pause = [this](std::chrono::milliseconds how_long) {
     std::unique_lock lock(wanted_mutex_);
-    wanted_cv_.wait_for(lock, how_long, [this] { return bool(quit_); });
+    wanted_cv_.wait_for(lock, how_long, [this] { return quit_ || replay_request_; });
   };
   while (!quit_) {
+    std::optional<FrameRange> replay;
+    {
+      std::lock_guard lock(wanted_mutex_);
+      replay.swap(replay_request_);
+    }
+    if (replay) {  // the replay command: play the sequence again, on this range
+      config_.range_begin = replay->begin;
+      config_.range_end = replay->end;
+      source.reset();
+      ended = false;
+      last_problem.clear();
+      reopened_pending = false;
+    }
     if (!source) {
       std::string error;
       source = openSource(error);
@@ -232,6 +250,19 @@ void Engine::captureLoop() {
       continue;
     }
     if (status == hal::ReadStatus::Timeout) continue;
+    if (status == hal::ReadStatus::Skipped) {
+      // Counted always, told once per frame (a looping replay meets the same file every pass),
+      // and at most a few times in all: the camera is fine, one recorded frame is not.
+      ++frames_skipped_;
+      const std::string why = source->lastError();
+      if (skipped_reported_.size() < kMaxSkipReports && skipped_reported_.insert(why).second) {
+        const bool last = skipped_reported_.size() == kMaxSkipReports;
+        notify([why, last](EngineListener& l) {
+          l.onSource({SourceReport::Kind::Error, why + (last ? " (further skipped frames are only counted)" : "")});
+        });
+      }
+      continue;
+    }
     if (status == hal::ReadStatus::EndOfStream) {
       ended = true;
       if (config_.step) slot_.waitEmpty();  // the last frame is taken before the end is told
@@ -249,14 +280,32 @@ void Engine::captureLoop() {
 
 // ---- render thread ----
 
-void Engine::setMode(EngineMode mode) {
-  frames_wanted_ = mode != EngineMode::Passthrough;
+void Engine::setWanted(bool wanted) {
+  {
+    std::lock_guard lock(wanted_mutex_);
+    frames_wanted_ = wanted;
+  }
   wanted_cv_.notify_all();
-  onRender([mode](RenderState& s) {
+}
+
+void Engine::setMode(EngineMode mode) {
+  if (mode == EngineMode::Passthrough) setWanted(false);  // a step replay stops reading at once
+  onRender([this, mode](RenderState& s) {
     if (s.pipeline && (mode == EngineMode::Diminish) != (s.mode == EngineMode::Diminish))
       s.pipeline->setEnabled(mode == EngineMode::Diminish);
     s.mode = mode;
+    // A step replay reads its next frame only once the mode that takes it is in force here, so
+    // its first frame is never shown in passthrough: the same recipe builds the same model.
+    if (mode != EngineMode::Passthrough) setWanted(true);
   });
+}
+
+void Engine::replay(FrameRange range) {
+  {
+    std::lock_guard lock(wanted_mutex_);
+    replay_request_ = range;
+  }
+  wanted_cv_.notify_all();
 }
 
 void Engine::startCapture(std::function<void(std::string)> done) {
@@ -407,7 +456,7 @@ void Engine::renderLoop() {
   }
   {
     std::string error;
-    s.sink = openSink(config_.output, error);
+    s.sink = openSink(config_.output, config_.output_max_bytes, error);
     if (!s.sink) {
       notify([error](EngineListener& l) { l.onOutputError(error); });
     } else {
@@ -489,8 +538,18 @@ void Engine::renderLoop() {
           notify([why](EngineListener& l) { l.onOutputError(why); });
         }
       }
+      DiminishFrameResult r;
       if (s.pipeline) {
-        const DiminishFrameResult r = s.pipeline->process(s.frame, s.output);
+        try {
+          r = s.pipeline->process(s.frame, s.output);
+        } catch (const std::exception& e) {  // never the end of the daemon: passthrough from here on
+          s.pipeline.reset();
+          s.pipeline_failed = true;
+          const std::string why = std::string("diminish pipeline: ") + e.what();
+          notify([why](EngineListener& l) { l.onOutputError(why); });
+        }
+      }
+      if (s.pipeline) {
         s.last_diminished = r.diminished;
         s.last_state = toString(r.state);
         if (r.diminished) ++frames_diminished_;

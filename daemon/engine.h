@@ -13,6 +13,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -20,6 +21,8 @@
 #include <opencv2/core.hpp>
 
 #include "camera/camera_source.h"
+#include "camera/open_camera_source.h"
+#include "core/frame_range.h"
 #include "calib/calibration_session.h"
 #include "camera/replay/open_replay_source.h"
 #include "capture/capture_session.h"
@@ -47,6 +50,7 @@ struct EngineConfig {
   int64_t range_begin = 0;
   std::optional<int64_t> range_end;
   std::string output = "null";
+  uint64_t output_max_bytes = 0;  // file outputs stop writing past this (0: no limit)
   GpuConfig gpu;
   CaptureOptions capture;
   DiminishOptions diminish;
@@ -94,6 +98,10 @@ class Engine {
   // Loop-thread commands. Each runs on the render thread between frames; callbacks come back on
   // the loop thread.
   void setMode(EngineMode mode);
+  // A replayed source starts again on `range` (reopened by the capture thread, which then reports
+  // Opened, and Ended at its end). Only for replays: the caller checks isReplay().
+  void replay(FrameRange range);
+  bool isReplay() const { return !hal::isLiveCameraSpec(config_.source); }
   // Starts a capture session (passthrough output while it runs); false in `done` when the camera
   // has no calibration yet.
   void startCapture(std::function<void(std::string error)> done);
@@ -125,6 +133,7 @@ class Engine {
   uint64_t framesProcessed() const { return frames_processed_; }
   uint64_t framesDiminished() const { return frames_diminished_; }
   uint64_t framesDropped() const { return slot_.dropped(); }
+  uint64_t framesSkipped() const { return frames_skipped_; }  // unreadable frames a replay passed over
   std::optional<CameraIntrinsics> camera() const;
   double lastFrameMs() const { return last_frame_ms_; }
   std::string outputDescription() const;
@@ -140,14 +149,16 @@ class Engine {
   void notify(std::function<void(EngineListener&)> call);
   std::unique_ptr<hal::CameraSource> openSource(std::string& error);
   bool waitForWanted();
+  void setWanted(bool wanted);
 
   EngineConfig config_;
   EventLoop& loop_;
   EngineListener& listener_;
   FrameSlot slot_;
   std::atomic<bool> quit_{false}, frames_wanted_{false};
-  std::mutex wanted_mutex_;
+  std::mutex wanted_mutex_;  // guards the two below, and frames_wanted_ changes (no lost wake-up)
   std::condition_variable wanted_cv_;
+  std::optional<FrameRange> replay_request_;
 
   std::mutex tasks_mutex_;
   std::deque<std::function<void(RenderState&)>> tasks_;
@@ -156,7 +167,9 @@ class Engine {
   std::optional<CameraIntrinsics> camera_;
   std::string output_description_, gpu_description_, banner_;
 
-  std::atomic<uint64_t> frames_read_{0}, frames_processed_{0}, frames_diminished_{0};
+  std::atomic<uint64_t> frames_read_{0}, frames_processed_{0}, frames_diminished_{0}, frames_skipped_{0};
+  static constexpr size_t kMaxSkipReports = 8;
+  std::set<std::string> skipped_reported_;  // capture thread only
   std::atomic<double> last_frame_ms_{0};
   std::atomic<int64_t> render_heartbeat_ns_{0};
   std::thread capture_thread_, render_thread_;

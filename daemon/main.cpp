@@ -6,6 +6,7 @@
 
 #include "daemon.h"
 #include "diminish/build_config.h"
+#include "option_checks.h"
 #include "settings.h"
 
 int main(int argc, char** argv) {
@@ -25,7 +26,7 @@ int main(int argc, char** argv) {
   }
   diminish::Settings settings;
   try {
-    settings = diminish::loadSettings(config_file, overrides);
+    settings = diminish::loadSettings(config_file, overrides, diminish::daemon::daemonOptionChecks());
   } catch (const std::exception& e) {
     std::cerr << "diminishd: " << e.what() << "\n";
     return 2;

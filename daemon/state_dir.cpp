@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstring>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -28,12 +29,26 @@ void StateDir::prepare() const {
   fs::create_directories(root_ / "snapshots");
 }
 
+namespace {
+
+// What an interrupted write leaves: NAME.partial (a model or the state file), SQLite's files beside
+// a partial model (NAME.t3dm.partial-journal, -wal, -shm) and NAME.partial.png (a snapshot). The
+// journal of a real model (NAME.t3dm-journal) is never one of them: SQLite needs it to roll back.
+bool leftByAnInterruptedWrite(const fs::path& file) {
+  const std::string name = file.filename().string();
+  for (const char* suffix : {".partial", ".partial-journal", ".partial-wal", ".partial-shm", ".partial.png"})
+    if (name.size() > std::strlen(suffix) && name.ends_with(suffix)) return true;
+  return false;
+}
+
+}  // namespace
+
 int StateDir::removePartialFiles() const {
   int removed = 0;
   std::error_code ec;
-  for (const auto& dir : {root_, root_ / "models"})
+  for (const auto& dir : {root_, root_ / "models", root_ / "snapshots"})
     for (const auto& entry : fs::directory_iterator(dir, ec))
-      if (entry.path().extension() == ".partial" && fs::remove(entry.path(), ec)) ++removed;
+      if (entry.is_regular_file(ec) && leftByAnInterruptedWrite(entry.path()) && fs::remove(entry.path(), ec)) ++removed;
   return removed;
 }
 
@@ -46,21 +61,46 @@ std::vector<std::string> StateDir::modelNames() const {
   return names;
 }
 
-std::optional<PersistentState> StateDir::readState(std::string& error) const {
+std::optional<PersistentState> StateDir::readState(std::vector<std::string>& problems) const {
   const fs::path file = root_ / "daemon-state.json";
   std::ifstream in(file);
   if (!in) return std::nullopt;
+  nlohmann::json j;
   try {
-    const nlohmann::json j = nlohmann::json::parse(in);
-    PersistentState state;
-    state.model = j.value("model", "");
-    if (!state.model.empty() && !nameError(state.model).empty()) throw std::runtime_error("bad model name");
-    for (const auto& r : j.value("rois", nlohmann::json::array())) state.rois.push_back(roiFromJson(r));
-    return state;
+    j = nlohmann::json::parse(in);
   } catch (const std::exception& e) {
-    error = file.string() + ": " + e.what();
+    problems.push_back(file.string() + ": " + e.what());
     return std::nullopt;
   }
+  if (!j.is_object()) {
+    problems.push_back(file.string() + ": not a JSON object");
+    return std::nullopt;
+  }
+  // Each field on its own: one bad ROI (or a bad list) never drops the model or the other ROIs.
+  PersistentState state;
+  if (j.contains("model")) {
+    const nlohmann::json& model = j["model"];
+    if (!model.is_string()) {
+      problems.push_back(file.string() + ": 'model' must be a string");
+    } else if (const std::string name = model.get<std::string>(); !name.empty()) {
+      if (const std::string why = nameError(name); why.empty()) state.model = name;
+      else problems.push_back(file.string() + ": 'model': " + why);
+    }
+  }
+  if (j.contains("rois")) {
+    if (!j["rois"].is_array()) {
+      problems.push_back(file.string() + ": 'rois' must be an array");
+    } else {
+      for (size_t i = 0; i < j["rois"].size(); ++i) {
+        try {
+          state.rois.push_back(roiFromJson(j["rois"][i]));
+        } catch (const std::exception& e) {
+          problems.push_back(file.string() + ": ROI " + std::to_string(i) + " left out: " + e.what());
+        }
+      }
+    }
+  }
+  return state;
 }
 
 void StateDir::writeState(const PersistentState& state) const {

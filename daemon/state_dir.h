@@ -27,7 +27,8 @@ class StateDir {
   const std::filesystem::path& root() const { return root_; }
   // Creates the folders; throws std::filesystem::filesystem_error.
   void prepare() const;
-  // Removes *.partial files an interrupted save left behind; returns how many.
+  // Removes what interrupted writes left behind (*.partial, the SQLite journal of a partial model,
+  // *.partial.png snapshots); returns how many files.
   int removePartialFiles() const;
 
   std::filesystem::path modelPath(const std::string& name) const { return root_ / "models" / (name + ".t3dm"); }
@@ -36,7 +37,9 @@ class StateDir {
   }
   std::vector<std::string> modelNames() const;  // sorted
 
-  std::optional<PersistentState> readState(std::string& error) const;  // nullopt: none (or unreadable, with `error`)
+  // nullopt: no state file, or one that is not JSON. A field that is wrong (a bad model name, an
+  // ROI that fails validation) is left out with a line in `problems`; the rest is kept.
+  std::optional<PersistentState> readState(std::vector<std::string>& problems) const;
   void writeState(const PersistentState& state) const;                  // atomic; throws on failure
 
  private:

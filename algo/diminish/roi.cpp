@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <vector>
 
@@ -161,6 +163,36 @@ std::string roiValidationError(const CylinderRoi& roi) {
   if (std::abs(roi.axis.norm() - 1.0) > 1e-6) return "the axis is not a unit vector (length " + std::to_string(roi.axis.norm()) + ")";
   if (!std::isfinite(roi.radius) || !(roi.radius > 0)) return "the radius must be finite and positive";
   if (!std::isfinite(roi.height) || !(roi.height > 0)) return "the height must be finite and positive";
+  return {};
+}
+
+RoiBounds roiBoundsOf(const TexturedModel& model) {
+  Eigen::AlignedBox3d box;
+  for (const Eigen::Vector3f& v : model.vertices)
+    if (v.allFinite()) box.extend(v.cast<double>());
+  for (const Keyframe& k : model.keyframes)
+    if (k.pose.isFinite()) box.extend(k.pose.cameraCentre());
+  RoiBounds bounds;
+  if (box.isEmpty()) return bounds;
+  bounds.centre = box.center();
+  bounds.extent = box.diagonal().norm();
+  return bounds;
+}
+
+std::string roiBoundsError(const CylinderRoi& roi, const RoiBounds& bounds) {
+  if (std::string why = roiValidationError(roi); !why.empty()) return why;
+  if (!(bounds.extent > 0)) return {};
+  const double reach = RoiBounds::kReach * bounds.extent;
+  const auto number = [](double v) {
+    std::ostringstream s;
+    s << std::setprecision(4) << v;
+    return s.str();
+  };
+  const std::string limit = " (the model spans " + number(bounds.extent) + " units; the limit is " + number(reach) + ")";
+  if ((roi.base_centre - bounds.centre).norm() > reach)
+    return "the base centre is " + number((roi.base_centre - bounds.centre).norm()) + " units from the model" + limit;
+  if (roi.radius > reach) return "the radius " + number(roi.radius) + " is far larger than the model" + limit;
+  if (roi.height > reach) return "the height " + number(roi.height) + " is far larger than the model" + limit;
   return {};
 }
 

@@ -37,6 +37,18 @@ struct RoiAdjustment {
 CylinderRoi adjustRoi(const CylinderRoi& roi, const RoiAdjustment& adjustment);  // radius/height clamped > 0
 std::string roiValidationError(const CylinderRoi& roi);  // empty when valid (finite, unit axis, radius/height > 0)
 
+// Where a model's ROIs may be: a box around the model's vertices and keyframe camera centres. An
+// ROI whose base lies far outside it, or whose radius or height dwarfs it, diminishes nothing
+// useful (a radius of 1e297 masks the whole image or nothing) and is refused.
+struct RoiBounds {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double extent = 0;  // the diagonal of the box; 0: the model has no geometry (anything finite goes)
+  static constexpr double kReach = 10;  // base within kReach * extent of the centre, size at most kReach * extent
+};
+RoiBounds roiBoundsOf(const TexturedModel& model);
+// Empty when `roi` is valid (roiValidationError) and within `bounds`; else why not, in words.
+std::string roiBoundsError(const CylinderRoi& roi, const RoiBounds& bounds);
+
 // ORs the cylinder's projection (filled; clipped at a near plane when partly behind the camera) into mask
 // (CV_8U, view size, 255 inside). False when nothing of it is in front of the camera and in the image.
 // The cylinder is drawn as the prism circumscribing it (64 sides), clipped against the view frustum, and every

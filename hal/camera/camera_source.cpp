@@ -7,6 +7,7 @@ const char* toString(ReadStatus status) {
     case ReadStatus::Frame: return "frame";
     case ReadStatus::EndOfStream: return "end-of-stream";
     case ReadStatus::Timeout: return "timeout";
+    case ReadStatus::Skipped: return "skipped";
     case ReadStatus::NoCamera: return "no-camera";
     case ReadStatus::Error: return "error";
   }

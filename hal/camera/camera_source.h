@@ -20,6 +20,8 @@ enum class ReadStatus {
   Frame,        // `frame` holds a new image
   EndOfStream,  // a replay reached its last frame (and is not looping)
   Timeout,      // nothing arrived within the timeout; the source is still usable
+  Skipped,      // one frame could not be read (a corrupt file) and was passed over; the source goes
+                // on with the next; `CameraSource::lastError()` says which frame and why
   NoCamera,     // the device is absent or was unplugged; a reopen loop may bring it back
   Error,        // an unrecoverable problem; `CameraSource::lastError()` says what
 };

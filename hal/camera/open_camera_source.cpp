@@ -8,6 +8,8 @@
 
 namespace diminish::hal {
 
+bool isLiveCameraSpec(const std::string& spec) { return spec.starts_with("v4l2:") || spec.starts_with("libcamera:"); }
+
 Result<std::unique_ptr<CameraSource>> openCameraSource(const std::string& spec, const LiveCameraOptions& live,
                                                        const ReplaySourceOptions& replay) {
   if (spec.starts_with("v4l2:")) {

@@ -11,6 +11,9 @@
 
 namespace diminish::hal {
 
+// True for the specs of live devices (v4l2:..., libcamera:...); anything else is a replay.
+bool isLiveCameraSpec(const std::string& spec);
+
 Result<std::unique_ptr<CameraSource>> openCameraSource(const std::string& spec, const LiveCameraOptions& live,
                                                        const ReplaySourceOptions& replay);
 

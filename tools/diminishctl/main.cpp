@@ -9,11 +9,15 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <functional>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -136,6 +140,52 @@ std::vector<double> numbers(const std::string& text, size_t count, const std::st
   return values;
 }
 
+// `wait`: connects as soon as the daemon is up (a missing or stale socket is waited for, not an
+// error), then polls status until the state is one of `states` ("ended": the source has ended).
+int waitFor(const std::string& socket_path, const std::string& states, double timeout_s, bool as_json) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(int64_t(timeout_s * 1000));
+  const auto left_s = [&] {
+    return std::max(0.1, std::chrono::duration<double>(deadline - std::chrono::steady_clock::now()).count());
+  };
+  std::vector<std::string> wanted;
+  std::stringstream list(states);
+  static const std::set<std::string> known = {"idle", "capturing", "building", "ready", "diminishing", "calibrating", "ended"};
+  for (std::string s; std::getline(list, s, ',');) {
+    if (!known.count(s))
+      throw Failure{2, "wait: unknown state '" + s + "' (idle, capturing, building, ready, diminishing, calibrating, ended)"};
+    wanted.push_back(s);
+  }
+  std::optional<Connection> connection;
+  bool said_waiting = false;
+  std::string state = "not up";
+  while (true) {
+    try {
+      if (!connection) connection.emplace(socket_path, left_s());
+      const json reply = connection->request({{"cmd", "status"}});
+      const json& data = reply["data"];
+      state = data.value("state", "");
+      const bool ended = data.contains("source") && data["source"].value("ended", false);
+      for (const std::string& w : wanted) {
+        if (w == state || (w == "ended" && ended)) {
+          if (as_json) std::cout << data.dump(2) << "\n";
+          else std::cout << w << "\n";
+          return 0;
+        }
+      }
+    } catch (const Failure& f) {
+      if (f.code != 3) throw;
+      connection.reset();  // not up yet, or it went away: try again until the deadline
+      if (!said_waiting) std::cerr << "diminishctl: waiting for the daemon at " << socket_path << " (" << f.message << ")\n";
+      said_waiting = true;
+    }
+    if (std::chrono::steady_clock::now() > deadline) {
+      std::cerr << "diminishctl: timed out after " << timeout_s << " s waiting for " << states << " (state: " << state << ")\n";
+      return 3;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -146,7 +196,9 @@ int main(int argc, char** argv) {
   double timeout_s = 120;
   app.add_option("-s,--socket", socket_path, "The daemon's control socket (default $DIMINISH_SOCKET or /run/diminish/diminishd.sock)");
   app.add_flag("-j,--json", as_json, "Print the reply's data as JSON");
-  app.add_option("-t,--timeout", timeout_s, "Seconds to wait for a reply")->capture_default_str();
+  app.add_option("-t,--timeout", timeout_s, "Seconds to wait for a reply (wait: for the state)")->capture_default_str();
+  // Options of the tool itself may follow the subcommand too: `diminishctl wait ready --timeout 600`.
+  app.fallthrough();
 
   json request;
   std::string wait_states;
@@ -283,9 +335,20 @@ int main(int argc, char** argv) {
   subscribe->add_option("-n,--count", event_count, "Stop after this many events");
   subscribe->callback([&request] { request = {{"cmd", "subscribe"}}; });
 
-  CLI::App* wait = app.add_subcommand("wait", "Wait until the daemon is in one of these states (polls status)");
-  wait->add_option("states", wait_states, "State or comma-separated states (idle, capturing, building, ready, diminishing)")->required();
+  CLI::App* wait = app.add_subcommand("wait", "Wait for the daemon to come up and reach one of these states (polls status)");
+  wait->add_option("states", wait_states,
+                   "State or comma-separated states (idle, capturing, building, ready, diminishing, calibrating), or 'ended': "
+                   "the replayed source has played its last frame")
+      ->required();
   wait->callback([&request] { request = {{"cmd", "status"}}; });
+
+  static std::string replay_range;
+  CLI::App* replay = app.add_subcommand("replay", "Play a replayed source again, on frames A:B (default: daemon.replay_range)");
+  replay->add_option("range", replay_range, "A:B, 0-based frame indices, B exclusive (either may be empty)");
+  replay->callback([&request] {
+    request = {{"cmd", "source.replay"}};
+    if (!replay_range.empty()) request["range"] = replay_range;
+  });
 
   static std::string raw;
   CLI::App* send = app.add_subcommand("send", "Send one raw JSON request and print the whole reply");
@@ -304,27 +367,8 @@ int main(int argc, char** argv) {
     } catch (const CLI::ParseError& e) {
       return app.exit(e) == 0 ? 0 : 2;
     }
+    if (wait->parsed()) return waitFor(socket_path, wait_states, timeout_s, as_json);
     Connection connection(socket_path, timeout_s);
-    if (wait->parsed()) {
-      const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(int64_t(timeout_s * 1000));
-      std::vector<std::string> wanted;
-      std::stringstream list(wait_states);
-      for (std::string s; std::getline(list, s, ',');) wanted.push_back(s);
-      while (true) {
-        const json reply = connection.request({{"cmd", "status"}});
-        const std::string state = reply["data"].value("state", "");
-        if (std::find(wanted.begin(), wanted.end(), state) != wanted.end()) {
-          if (as_json) std::cout << reply["data"].dump(2) << "\n";
-          else std::cout << state << "\n";
-          return 0;
-        }
-        if (std::chrono::steady_clock::now() > deadline) {
-          std::cerr << "diminishctl: timed out waiting for " << wait_states << " (state " << state << ")\n";
-          return 3;
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(200));
-      }
-    }
     const json reply = connection.request(request);
     if (send->parsed()) {
       std::cout << reply.dump() << "\n";

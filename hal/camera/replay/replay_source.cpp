@@ -395,7 +395,15 @@ ReadStatus ReplaySource::read(ImageFrame& frame, std::chrono::milliseconds timeo
   // device buffer) would change their pixels: take a fresh one instead.
   if (frame.buffer_owner || (frame.image.u && frame.image.u->refcount > 1)) frame.image.release();
   frame.buffer_owner.reset();
-  if (!feed_->decode(frame.image, error)) return fail(error);
+  // One unreadable frame is passed over (Skipped), not the end of the replay: a recording with one
+  // corrupt file still plays. A pass in which every frame is skipped ends it. A frame that does not
+  // fit its calibration is an Error: the calibration, not the frame, is wrong.
+  if (!feed_->decode(frame.image, error)) {
+    error_ = "frame " + std::to_string(pending_index_) + " skipped: " + error;
+    ++frames_skipped_;
+    pending_ = false;
+    return ReadStatus::Skipped;
+  }
   if (const CameraIntrinsics* c = intrinsicsOf(pending_index_);
       c && (frame.image.cols != c->width || frame.image.rows != c->height)) {
     const std::string name =

@@ -64,6 +64,8 @@ class ReplaySource final : public CameraSource {
   const CameraIntrinsics* intrinsicsOf(int64_t source_index) const;
   // False when timestamps are made from the rate (image folders, Middlebury, COLMAP, NeRF).
   bool hasRecordedTimestamps() const { return recorded_timestamps_; }
+  // Frames passed over because they could not be read (ReadStatus::Skipped), over all passes.
+  uint64_t framesSkipped() const { return frames_skipped_; }
   const ReplayOptions& options() const { return options_; }
 
  private:
@@ -90,6 +92,7 @@ class ReplaySource final : public CameraSource {
   int64_t pending_pacing_ns_ = 0;
 
   uint64_t sequence_ = 0;
+  uint64_t frames_skipped_ = 0;
   bool delivered_any_ = false;
   Clock::time_point last_due_;
   int64_t last_pacing_ns_ = 0;

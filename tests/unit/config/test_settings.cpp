@@ -80,3 +80,22 @@ TEST(Settings, SyntaxErrorAndBadOverride) {
   }
   EXPECT_THROW(loadSettings("/nonexistent/diminish.toml"), SettingsError);
 }
+
+// Checks passed in by the program that uses an option (the daemon's output spec, pattern, range):
+// a value they refuse is reported with its file:line, from a file and from an override.
+TEST(Settings, OptionChecksReportWithFilePositions) {
+  const std::vector<OptionCheck> checks = {
+      {"daemon.output", [](const std::string& v) { return v.starts_with("ftp:") ? std::string("no FTP here") : std::string(); }}};
+  const auto path = writeTemp("diminish-settings-checked.toml", "[daemon]\nsocket = \"/tmp/s\"\noutput = \"ftp://x\"\n");
+  try {
+    loadSettings(path, {}, checks);
+    FAIL() << "expected a SettingsError";
+  } catch (const SettingsError& e) {
+    ASSERT_EQ(e.problems().size(), 1u) << e.what();
+    EXPECT_EQ(e.problems()[0], path + ":3:10: 'daemon.output' is not usable: no FTP here");
+  }
+  EXPECT_NO_THROW(loadSettings(path)) << "without the check the schema alone accepts any text";
+  EXPECT_THROW(loadSettings("", {"daemon.output=ftp://y"}, checks), SettingsError);
+  EXPECT_THROW(loadSettings("", {}, {{"daemon.no_such_option", [](const std::string&) { return std::string(); }}}),
+               std::logic_error);
+}

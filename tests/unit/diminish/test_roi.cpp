@@ -342,6 +342,42 @@ TEST(RoiAdjust, ValidationNamesTheProblem) {
   EXPECT_NE(roiValidationError(bad).find("height"), std::string::npos);
 }
 
+// The model's extent bounds what an ROI may be: a radius of 1e297 or a base far off is refused.
+TEST(RoiBounds, RefusesRoisFarBeyondTheModel) {
+  TexturedModel model;
+  model.vertices = {{0, 0, 1}, {1, 0, 1}, {0, 1, 1}, {1, 1, 1.5f}};
+  Keyframe k;
+  k.pose.translation = {0, 0, 0};
+  model.keyframes.push_back(k);
+  const RoiBounds bounds = roiBoundsOf(model);
+  EXPECT_NEAR(bounds.extent, std::sqrt(1.0 + 1.0 + 1.5 * 1.5), 1e-6);
+  EXPECT_NEAR(bounds.centre.z(), 0.75, 1e-6);
+  CylinderRoi roi;
+  roi.base_centre = {0.5, 0.5, 1};
+  roi.radius = 0.1;
+  roi.height = 0.2;
+  EXPECT_EQ(roiBoundsError(roi, bounds), "");
+  CylinderRoi bad = roi;
+  bad.radius = 1e297;
+  EXPECT_NE(roiBoundsError(bad, bounds).find("the radius 1e+297 is far larger than the model"), std::string::npos)
+      << roiBoundsError(bad, bounds);
+  bad = roi;
+  bad.height = 100;
+  EXPECT_NE(roiBoundsError(bad, bounds).find("height"), std::string::npos);
+  bad = roi;
+  bad.base_centre.x() = 1e300;
+  EXPECT_NE(roiBoundsError(bad, bounds).find("base centre"), std::string::npos);
+  bad = roi;
+  bad.radius = INFINITY;
+  EXPECT_NE(roiBoundsError(bad, bounds).find("finite"), std::string::npos) << "validation comes first";
+  // Just inside the reach is accepted.
+  bad = roi;
+  bad.radius = 0.99 * RoiBounds::kReach * bounds.extent;
+  EXPECT_EQ(roiBoundsError(bad, bounds), "");
+  // A model without geometry bounds nothing but validity.
+  EXPECT_EQ(roiBoundsError(roi, roiBoundsOf(TexturedModel{})), "");
+}
+
 // ---- Rasterization ----
 
 namespace {

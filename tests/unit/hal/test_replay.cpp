@@ -287,17 +287,39 @@ TEST(Replay, FramesThatDoNotFitTheirCalibrationStopTheReplay) {
   EXPECT_EQ((*source)->read(frame, kWait), ReadStatus::Error);
 }
 
-TEST(Replay, AnUndecodableFileIsAnErrorNotACrash) {
+// One corrupt file in a recording is passed over and counted; the frames after it still play.
+TEST(Replay, AnUndecodableFileIsSkippedNotTheEnd) {
   TempDir tmp;
   writeGrey(tmp / "a1.png", 1);
   diminish::test::writeText(tmp / "a2.png", "this is not a PNG");
+  writeGrey(tmp / "a3.png", 3);
   auto source = open(tmp.path().string(), fastSource());
   ASSERT_TRUE(source);
   ImageFrame frame;
   EXPECT_EQ(source->read(frame, kWait), ReadStatus::Frame);
-  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Error);
+  EXPECT_EQ(frame.source_index, 0);
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Skipped);
   EXPECT_THAT(source->lastError(), HasSubstr("a2.png"));
-  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Error);  // stays failed
+  EXPECT_THAT(source->lastError(), HasSubstr("frame 1 skipped"));
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Frame);
+  EXPECT_EQ(frame.source_index, 2);
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::EndOfStream);
+  EXPECT_EQ(source->framesSkipped(), 1u);
+}
+
+// A looping replay whose every frame is unreadable ends instead of spinning over them forever.
+TEST(Replay, ALoopOfOnlyUnreadableFramesEnds) {
+  TempDir tmp;
+  diminish::test::writeText(tmp / "a1.png", "not a PNG");
+  diminish::test::writeText(tmp / "a2.png", "not a PNG either");
+  ReplaySourceOptions options = fastSource();
+  options.replay.loop = true;
+  auto source = open(tmp.path().string(), options);
+  ASSERT_TRUE(source);
+  ImageFrame frame;
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Skipped);
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Skipped);
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::EndOfStream);
 }
 
 TEST(Replay, VideoFileRoundTrip) {
