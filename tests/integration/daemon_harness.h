@@ -73,5 +73,7 @@ class RawClient {
 };
 
 std::string shellQuote(const std::string& word);
+// Runs `command` in a shell; its exit status (-1 when it did not exit), stdout and stderr in `output`.
+int shell(const std::string& command, std::string& output);
 
 }  // namespace diminish::test

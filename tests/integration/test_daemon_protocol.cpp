@@ -276,16 +276,10 @@ TEST(DaemonProtocol, OnlyPrivilegedPeersChangeState) {
   fs::permissions(socket, fs::perms::all);
   const std::string as_nobody = "/usr/bin/setpriv --reuid=65534 --regid=65534 --clear-groups " DIMINISH_BIN_DIR "/diminishctl --socket " +
                                 shellQuote(socket) + " ";
-  const auto run = [](const std::string& command, std::string& output) {
-    FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-    char buffer[4096];
-    for (size_t n; (n = fread(buffer, 1, sizeof buffer, pipe)) > 0;) output.append(buffer, n);
-    return WEXITSTATUS(pclose(pipe));
-  };
   std::string output;
-  EXPECT_EQ(run(as_nobody + "status", output), 0) << output;
+  EXPECT_EQ(shell(as_nobody + "status", output), 0) << output;
   output.clear();
-  EXPECT_EQ(run(as_nobody + "capture start", output), 1) << output;
+  EXPECT_EQ(shell(as_nobody + "capture start", output), 1) << output;
   EXPECT_NE(output.find("permission denied"), std::string::npos) << output;
   EXPECT_EQ(ctl(socket, "status").data["state"], "idle");
   EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
@@ -294,22 +288,16 @@ TEST(DaemonProtocol, OnlyPrivilegedPeersChangeState) {
 
 TEST(DaemonConfig, PrintsAndValidatesTheConfiguration) {
   const std::string bin = DIMINISH_BIN_DIR "/diminishd";
-  FILE* pipe = popen((bin + " --print-config --set daemon.socket='\"/tmp/x.sock\"' --set daemon.max_pending=3 2>&1").c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
   std::string text;
-  char buffer[4096];
-  for (size_t n; (n = fread(buffer, 1, sizeof buffer, pipe)) > 0;) text.append(buffer, n);
-  EXPECT_EQ(WEXITSTATUS(pclose(pipe)), 0) << text;
+  EXPECT_EQ(shell(bin + " --print-config --set daemon.socket='\"/tmp/x.sock\"' --set daemon.max_pending=3", text), 0) << text;
   EXPECT_NE(text.find("[daemon]"), std::string::npos);
   EXPECT_NE(text.find("socket = \"/tmp/x.sock\""), std::string::npos) << text;
   EXPECT_NE(text.find("max_pending = 3"), std::string::npos);
   TempDir dir;
   const std::string file = dir.path() + "/bad.toml";
   std::ofstream(file) << "[daemon]\nmax_clients = 0\nreplay_mode = \"sometimes\"\n";
-  pipe = popen((bin + " --config " + file + " 2>&1").c_str(), "r");
   text.clear();
-  for (size_t n; (n = fread(buffer, 1, sizeof buffer, pipe)) > 0;) text.append(buffer, n);
-  EXPECT_EQ(WEXITSTATUS(pclose(pipe)), 2) << text;
+  EXPECT_EQ(shell(bin + " --config " + file, text), 2) << text;
   EXPECT_NE(text.find(file + ":2:"), std::string::npos) << text;
   EXPECT_NE(text.find(file + ":3:"), std::string::npos) << text;
 }

@@ -30,16 +30,6 @@ std::vector<std::string> settingsFor(const TempDir& dir, const std::string& sour
           "daemon.replay_mode=\"" + mode + "\""};
 }
 
-// Runs a shell command; its exit status, with stdout and stderr in `output`.
-int shell(const std::string& command, std::string& output) {
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (!pipe) return -1;
-  char buffer[4096];
-  for (size_t n; (n = fread(buffer, 1, sizeof buffer, pipe)) > 0;) output.append(buffer, n);
-  const int status = pclose(pipe);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-
 // A small model of the cube scene (the first 30 frames) made by the offline tool, stored as
 // state/models/cube.t3dm: the ROI tests need a model, not a capture.
 void makeCubeModel(const TempDir& dir) {
