@@ -40,4 +40,23 @@ class Result {
   std::string error_;
 };
 
+// The outcome of a fallible call that gives nothing back: `return {};` is success,
+// `return Failure{"why"};` a failure. Success holds an empty string, so a per-frame call
+// (a frame sink's write) allocates nothing when it works.
+template <>
+class Result<void> {
+ public:
+  Result() = default;
+  Result(Failure failure) : error_(std::move(failure.message)) {
+    if (error_.empty()) error_ = "unknown error";
+  }
+
+  bool ok() const { return error_.empty(); }
+  explicit operator bool() const { return ok(); }
+  const std::string& error() const { return error_; }
+
+ private:
+  std::string error_;
+};
+
 }  // namespace diminish

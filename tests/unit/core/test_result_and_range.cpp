@@ -33,3 +33,18 @@ TEST(FrameRange, RefusesWhatIsNotARangeSayingWhy) {
   EXPECT_NE(parseFrameRange("5:5").error().find("is empty"), std::string::npos);
   EXPECT_NE(parseFrameRange("-1:5").error().find("before frame 0"), std::string::npos);
 }
+
+TEST(Result, CarriesAValueOrTheReason) {
+  Result<int> good = 3;
+  ASSERT_TRUE(good.ok());
+  EXPECT_EQ(*good, 3);
+  Result<int> bad = Failure{"no value"};
+  EXPECT_FALSE(bad);
+  EXPECT_EQ(bad.error(), "no value");
+  EXPECT_EQ(Result<int>(Failure{""}).error(), "unknown error") << "a failure always says something";
+  const Result<void> done;
+  EXPECT_TRUE(done.ok());
+  const Result<void> failed = Failure{"disk full"};
+  EXPECT_FALSE(failed.ok());
+  EXPECT_EQ(failed.error(), "disk full");
+}
