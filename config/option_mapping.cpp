@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "core/atomic_file.h"
 #include "diminish/build_config.h"
 #include "model/model_store.h"
 
@@ -55,9 +56,9 @@ std::unique_ptr<hal::GpuContext> makeGpuContext(const GpuConfig& config) {
   hal::GpuContextOptions gpu;
   gpu.platform = hal::gpuPlatformFromName(config.platform).value_or(hal::GpuPlatform::Auto);
   gpu.drm_node = config.drm_node;
-  hal::GpuContext::Created created = hal::GpuContext::create(gpu);
-  if (!created.context) throw std::runtime_error("no GPU context: " + created.error);
-  return std::move(created.context);
+  Result<std::unique_ptr<hal::GpuContext>> created = hal::GpuContext::create(gpu);
+  if (!created) throw std::runtime_error("no GPU context: " + created.error());
+  return std::move(*created);
 }
 
 void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity) {
@@ -79,7 +80,7 @@ void writeWholeModel(const TexturedModel& model, const std::string& path, const 
     std::filesystem::remove(temporary, ignored);
     throw;
   }
-  std::filesystem::rename(temporary, path);
+  if (const Result<void> replaced = replaceWithTemporary(temporary, path); !replaced) throw std::runtime_error(replaced.error());
 }
 
 }  // namespace diminish

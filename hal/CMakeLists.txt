@@ -14,11 +14,12 @@ add_library(diminish_hal STATIC
 target_include_directories(diminish_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(diminish_hal PUBLIC diminish_algo PRIVATE nlohmann_json::nlohmann_json)
 
-# Camera and output factories (spec strings -> backends), the file/null outputs and the pixel
-# conversions; the device backends below only where the build has them (build_config.h says which).
+# Camera and output factories (spec strings -> backends) and the file/null outputs; the device
+# backends below only where the build has them (build_config.h says which). hal/common/: what
+# several backends share (pixel conversions, and the header-only xioctl, errnoText, monotonicNowNs).
 target_sources(diminish_hal PRIVATE
   camera/open_camera_source.cpp
-  camera/v4l2/pixel_conversion.cpp
+  common/pixel_conversion.cpp
   output/open_frame_sink.cpp
   output/file/file_sinks.cpp
 )
@@ -30,7 +31,9 @@ if(DIMINISH_WITH_LIBCAMERA)
   target_sources(diminish_hal PRIVATE camera/libcamera/open_libcamera_source.cpp)  # libcamera capture
 endif()
 if(DIMINISH_WITH_KMS)
-  target_sources(diminish_hal PRIVATE output/kms/open_kms_sink.cpp)  # KMS kiosk output
+  # KMS kiosk output: the sink, and its display, flip and drawing parts.
+  target_sources(diminish_hal PRIVATE output/kms/open_kms_sink.cpp output/kms/kms_device.cpp output/kms/kms_flip.cpp
+                                      output/kms/kms_drawing.cpp)
 endif()
 
 # hal/gpu/: the OpenGL ES 3 context through EGL (GBM, EGL device, surfaceless). Its own library so
@@ -40,7 +43,8 @@ if(NOT EGL_FOUND OR NOT GLESV2_FOUND)
 endif()
 add_library(diminish_hal_gpu STATIC gpu/gpu_context.cpp)
 target_include_directories(diminish_hal_gpu PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_BINARY_DIR}/generated)
-target_link_libraries(diminish_hal_gpu PRIVATE PkgConfig::EGL PkgConfig::GLESV2)
+# diminish_algo for core/result.h only (GpuContext::create returns a Result).
+target_link_libraries(diminish_hal_gpu PUBLIC diminish_algo PRIVATE PkgConfig::EGL PkgConfig::GLESV2)
 if(DIMINISH_WITH_KMS)
   target_link_libraries(diminish_hal_gpu PRIVATE PkgConfig::GBM PkgConfig::LIBDRM)
 endif()

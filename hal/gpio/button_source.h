@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "core/result.h"
+
 namespace diminish::hal {
 
 enum class PressKind { Short, Long };
@@ -23,12 +25,11 @@ class ButtonSource {
   virtual ~ButtonSource() = default;
   // Readable (POLLIN) when events or timers are pending; call readEvents() then.
   virtual int fd() const = 0;
-  // Appends every completed press to `events` (clears nothing). False on a device error, with
-  // lastError() saying what; the source stays usable where it can.
-  virtual bool readEvents(std::vector<ButtonEvent>& events) = 0;
-  // The optional status LED; a no-op when none is configured.
-  virtual void setIndicator(bool on) = 0;
-  virtual std::string lastError() const { return {}; }
+  // Appends every completed press to `events` (clears nothing). A failure on a device error, saying
+  // what; the source stays usable where it can, and events read before the error are appended.
+  virtual Result<void> readEvents(std::vector<ButtonEvent>& events) = 0;
+  // The optional status LED; a no-op when none is configured. A failure when the line cannot be set.
+  virtual Result<void> setIndicator(bool on) = 0;
 };
 
 }  // namespace diminish::hal

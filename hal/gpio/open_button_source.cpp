@@ -22,8 +22,8 @@ class NoButtons final : public ButtonSource {
     if (fd_ >= 0) close(fd_);
   }
   int fd() const override { return fd_; }
-  bool readEvents(std::vector<ButtonEvent>&) override { return true; }
-  void setIndicator(bool) override {}
+  Result<void> readEvents(std::vector<ButtonEvent>&) override { return {}; }
+  Result<void> setIndicator(bool) override { return {}; }
 
  private:
   int fd_;
@@ -53,14 +53,14 @@ std::string checkConfig(const ButtonConfig& config) {
 
 }  // namespace
 
-std::unique_ptr<ButtonSource> openButtonSource(const ButtonConfig& config, std::string& error) {
-  if (config.buttons.empty() && !config.led) return std::make_unique<NoButtons>();
-  if (error = checkConfig(config); !error.empty()) return nullptr;
+Result<std::unique_ptr<ButtonSource>> openButtonSource(const ButtonConfig& config) {
+  if (config.buttons.empty() && !config.led) return std::unique_ptr<ButtonSource>(std::make_unique<NoButtons>());
+  if (std::string error = checkConfig(config); !error.empty()) return Failure{std::move(error)};
 #if DIMINISH_HAVE_GPIOD
-  return openGpiodButtonSource(config, error);
+  return openGpiodButtonSource(config);
 #else
-  error = "gpio: this build has no gpiod backend (DIMINISH_WITH_GPIOD=OFF; install libgpiod-dev and reconfigure)";
-  return nullptr;
+  return Failure{
+      "gpio: this build has no gpiod backend (DIMINISH_WITH_GPIOD=OFF; install libgpiod-dev and reconfigure)"};
 #endif
 }
 

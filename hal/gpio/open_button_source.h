@@ -25,9 +25,9 @@ struct ButtonConfig {
   int long_press_ms = 1000;
 };
 
-// Null and an error message when a chip or line cannot be found or requested, or when the build
-// has no gpiod backend and `config.buttons` is not empty. An empty config gives a source with no
-// buttons (its fd never becomes readable).
-std::unique_ptr<ButtonSource> openButtonSource(const ButtonConfig& config, std::string& error);
+// A failure when a chip or line cannot be found or requested, or when the build has no gpiod
+// backend and `config.buttons` is not empty. An empty config gives a source with no buttons (its
+// fd never becomes readable).
+Result<std::unique_ptr<ButtonSource>> openButtonSource(const ButtonConfig& config);
 
 }  // namespace diminish::hal

@@ -346,11 +346,11 @@ bool trySurfaceless(GpuContext::Impl& impl, std::string& why) {
 
 }  // namespace
 
-GpuContext::Created GpuContext::create(const GpuContextOptions& options) {
+Result<std::unique_ptr<GpuContext>> GpuContext::create(const GpuContextOptions& options) {
   auto impl = std::make_unique<Impl>();
   const char* client = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
   if (!client || !hasWord(client, "EGL_EXT_platform_base") || !platformDisplayFunction())
-    return {nullptr, "no GPU context: EGL lacks client extensions / EGL_EXT_platform_base (is libEGL installed?)"};
+    return Failure{"no GPU context: EGL lacks client extensions / EGL_EXT_platform_base (is libEGL installed?)"};
   impl->client_extensions = client;
 
   std::vector<GpuPlatform> order;
@@ -369,12 +369,12 @@ GpuContext::Created GpuContext::create(const GpuContextOptions& options) {
     }
     if (ok) {
       impl->info.platform = platform;
-      return {std::unique_ptr<GpuContext>(new GpuContext(std::move(impl))), {}};
+      return std::unique_ptr<GpuContext>(new GpuContext(std::move(impl)));
     }
     undoAttempt(*impl);  // leave nothing half made before the next platform
     tried += "\n  " + std::string(gpuPlatformName(platform)) + ": " + why;
   }
-  return {nullptr, "no OpenGL ES 3 context through EGL; tried:" + tried};
+  return Failure{"no OpenGL ES 3 context through EGL; tried:" + tried};
 }
 
 GpuContext::GpuContext(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}

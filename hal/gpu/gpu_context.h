@@ -10,6 +10,8 @@
 #include <string_view>
 #include <vector>
 
+#include "core/result.h"
+
 namespace diminish::hal {
 
 enum class GpuPlatform { Auto, Gbm, Device, Surfaceless };
@@ -40,11 +42,8 @@ struct GpuContextInfo {
 // makeCurrent() on the owning thread makes this one current again.
 class GpuContext {
  public:
-  struct Created {
-    std::unique_ptr<GpuContext> context;  // null on failure
-    std::string error;                    // names every platform tried and why it failed
-  };
-  static Created create(const GpuContextOptions& options = {});
+  // A failure names every platform tried and why it failed.
+  static Result<std::unique_ptr<GpuContext>> create(const GpuContextOptions& options = {});
 
   ~GpuContext();
   GpuContext(const GpuContext&) = delete;

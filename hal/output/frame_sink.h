@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/image_frame.h"
+#include "core/result.h"
 
 namespace diminish::hal {
 
@@ -12,10 +13,9 @@ class FrameSink {
  public:
   virtual ~FrameSink() = default;
   // Shows or writes one frame (CV_8UC3 BGR or CV_8UC1). May block for pacing (KMS flips).
-  // False on failure, with lastError() saying what; later calls may succeed (a reconnected device).
-  virtual bool write(const ImageFrame& frame) = 0;
+  // A failure says what went wrong; later calls may succeed (a reconnected device).
+  virtual Result<void> write(const ImageFrame& frame) = 0;
   virtual std::string describe() const = 0;  // "kms:card0/Virtual-1 1024x768", "v4l2-out:/dev/video3", ...
-  virtual std::string lastError() const { return {}; }
 };
 
 }  // namespace diminish::hal

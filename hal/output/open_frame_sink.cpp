@@ -2,7 +2,7 @@
 
 #include <filesystem>
 
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 #include "diminish/build_config.h"
 #include "output/file/file_sinks.h"
 #if DIMINISH_HAVE_V4L2
@@ -44,40 +44,40 @@ Result<OutputSpec> parseOutputSpec(const std::string& spec) {
   }
   if (spec == "kms" || spec.starts_with("kms:")) {
     out.kind = OutputSpec::Kind::Kms;
-    std::string error;
-    if (!parseKmsSpec(spec, out.kms, error)) return Failure{error};
+    Result<KmsSinkOptions> kms = parseKmsSpec(spec);
+    if (!kms) return Failure{kms.error()};
+    out.kms = *kms;
     return out;
   }
   return Failure{"unknown output '" + spec + "': null, file:out.avi, file:dir/, v4l2-out:/dev/videoN, kms[:card[:connector[:WxH]]]"};
 }
 
-std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error, const OutputLimits& limits) {
-  error.clear();
+Result<std::unique_ptr<FrameSink>> openFrameSink(const std::string& spec, const OutputLimits& limits) {
   Result<OutputSpec> parsed = parseOutputSpec(spec);
-  if (!parsed) {
-    error = parsed.error();
-    return nullptr;
-  }
+  if (!parsed) return Failure{parsed.error()};
   const OutputSpec& o = *parsed;
   switch (o.kind) {
-    case OutputSpec::Kind::Null: return std::make_unique<NullSink>();
-    case OutputSpec::Kind::ImageSequence: return ImageSequenceSink::open(o.path, error, "png", limits.max_file_bytes);
-    case OutputSpec::Kind::VideoFile: return std::make_unique<VideoFileSink>(o.path, 30.0, limits.max_file_bytes);
+    case OutputSpec::Kind::Null: return std::unique_ptr<FrameSink>(std::make_unique<NullSink>());
+    case OutputSpec::Kind::ImageSequence: {
+      auto sink = ImageSequenceSink::open(o.path, "png", limits.max_file_bytes);
+      if (!sink) return Failure{sink.error()};
+      return std::unique_ptr<FrameSink>(std::move(*sink));
+    }
+    case OutputSpec::Kind::VideoFile:
+      return std::unique_ptr<FrameSink>(std::make_unique<VideoFileSink>(o.path, 30.0, limits.max_file_bytes));
     case OutputSpec::Kind::V4l2Out: {
 #if DIMINISH_HAVE_V4L2
       V4l2OutputOptions v4l2;
       v4l2.device = o.path;
       if (!o.pixel_format.empty()) v4l2.format = *pixelFormatFromName(o.pixel_format);
-      return openV4l2OutputSink(v4l2, error);
+      return openV4l2OutputSink(v4l2);
 #else
-      error = "V4L2 output not built (configure with DIMINISH_WITH_V4L2=ON)";
-      return nullptr;
+      return Failure{"V4L2 output not built (configure with DIMINISH_WITH_V4L2=ON)"};
 #endif
     }
-    case OutputSpec::Kind::Kms: return openKmsSink(o.kms, error);
+    case OutputSpec::Kind::Kms: return openKmsSink(o.kms);
   }
-  error = "unknown output '" + spec + "'";
-  return nullptr;
+  return Failure{"unknown output '" + spec + "'"};
 }
 
 }  // namespace diminish::hal

@@ -30,8 +30,8 @@ struct OutputLimits {
   uint64_t max_file_bytes = 0;
 };
 
-// Null and an error message that names the problem when the spec is malformed, the device
-// cannot be opened, or the build lacks the backend.
-std::unique_ptr<FrameSink> openFrameSink(const std::string& spec, std::string& error, const OutputLimits& limits = {});
+// A failure that names the problem when the spec is malformed, the device cannot be opened, or
+// the build lacks the backend.
+Result<std::unique_ptr<FrameSink>> openFrameSink(const std::string& spec, const OutputLimits& limits = {});
 
 }  // namespace diminish::hal

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <string>
 #include <thread>
 #include <vector>
@@ -18,6 +19,7 @@
 #include "gpio/open_button_source.h"
 
 using namespace diminish::hal;
+using diminish::Result;
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 
@@ -49,7 +51,7 @@ std::vector<ButtonEvent> collect(ButtonSource& source, std::chrono::milliseconds
     if (left <= 0) break;
     pollfd p{source.fd(), POLLIN, 0};
     if (poll(&p, 1, int(left)) <= 0) continue;
-    if (!source.readEvents(events)) std::printf("  readEvents: %s\n", source.lastError().c_str());
+    if (Result<void> read = source.readEvents(events); !read) std::printf("  readEvents: %s\n", read.error().c_str());
   }
   return events;
 }
@@ -86,10 +88,11 @@ int main(int argc, char** argv) {
   config.debounce_ms = 30;
   config.long_press_ms = 1500;
 
-  std::string error;
-  auto source = openButtonSource(config, error);
-  check(source != nullptr, "open the button (by line name) and the LED (by offset) on " + chip + (error.empty() ? "" : ": " + error));
-  if (!source) return 1;
+  Result<std::unique_ptr<ButtonSource>> opened = openButtonSource(config);
+  check(opened.ok(), "open the button (by line name) and the LED (by offset) on " + chip +
+                         (opened ? "" : ": " + opened.error()));
+  if (!opened) return 1;
+  std::unique_ptr<ButtonSource> source = std::move(*opened);
 
   // Idle: the fd stays quiet (nothing is polled behind it).
   check(collect(*source, 300ms).empty(), "no events while idle");
@@ -145,26 +148,25 @@ int main(int argc, char** argv) {
   check(events.empty(), "a glitch is no press (" + std::to_string(events.size()) + " events)");
 
   // LED.
-  source->setIndicator(true);
-  check(readValue(3) == "1", "LED on drives line 3 high (value " + readValue(3) + ")");
-  source->setIndicator(false);
-  check(readValue(3) == "0", "LED off drives it low (value " + readValue(3) + ")");
+  Result<void> lit = source->setIndicator(true);
+  check(readValue(3) == "1", "LED on drives line 3 high (value " + readValue(3) + ")" + (lit ? "" : ": " + lit.error()));
+  lit = source->setIndicator(false);
+  check(readValue(3) == "0", "LED off drives it low (value " + readValue(3) + ")" + (lit ? "" : ": " + lit.error()));
 
   // Errors: a line the chip lacks, a busy line.
   ButtonConfig bad = config;
   bad.led.reset();
   bad.buttons[0].line = "no-such-line";
-  error.clear();
-  bool refused = !openButtonSource(bad, error);
-  check(refused && error.find("no line named 'no-such-line'") != std::string::npos, "a missing line name is refused: " + error);
-  error.clear();
+  Result<std::unique_ptr<ButtonSource>> refused = openButtonSource(bad);
+  check(!refused && refused.error().find("no line named 'no-such-line'") != std::string::npos,
+        "a missing line name is refused: " + refused.error());
   bad.buttons[0].line = "0";
-  refused = !openButtonSource(bad, error);
-  check(refused && error.find("cannot request") != std::string::npos, "a line already in use is refused: " + error);
+  refused = openButtonSource(bad);
+  check(!refused && refused.error().find("cannot request") != std::string::npos,
+        "a line already in use is refused: " + refused.error());
   source.reset();
-  error.clear();
-  const bool reopened = openButtonSource(bad, error) != nullptr;
-  check(reopened, "closing the source frees its lines" + (error.empty() ? "" : ": " + error));
+  const Result<std::unique_ptr<ButtonSource>> reopened = openButtonSource(bad);
+  check(reopened.ok(), "closing the source frees its lines" + (reopened ? "" : ": " + reopened.error()));
 
   std::printf("%s\n", failures ? "FAILED" : "all gpio checks passed");
   return failures ? 1 : 0;

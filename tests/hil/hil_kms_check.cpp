@@ -8,11 +8,14 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
+#include <optional>
 #include <string>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "kms_writeback.h"
 #include "output/kms/open_kms_sink.h"
 
 using namespace diminish;
@@ -49,14 +52,16 @@ std::optional<cv::Mat> show(FrameSink& sink, const cv::Mat& image, int repeats) 
   ImageFrame frame;
   frame.image = image;
   for (int i = 0; i < repeats; ++i)
-    if (!sink.write(frame)) {
-      std::printf("  write: %s\n", sink.lastError().c_str());
+    if (Result<void> written = sink.write(frame); !written) {
+      std::printf("  write: %s\n", written.error().c_str());
       return std::nullopt;
     }
-  std::string error;
-  auto back = readBackKmsScanout(sink, error);
-  if (!back) std::printf("  read-back: %s\n", error.c_str());
-  return back;
+  Result<cv::Mat> back = test::readBackKmsScanout(sink);
+  if (!back) {
+    std::printf("  read-back: %s\n", back.error().c_str());
+    return std::nullopt;
+  }
+  return *back;
 }
 
 }  // namespace
@@ -67,34 +72,35 @@ int main(int argc, char** argv) {
     std::printf("SKIP: no /dev/dri/card0 (vkms not loaded)\n");
     return 77;
   }
-  KmsSinkOptions options;
-  std::string error;
-  if (!parseKmsSpec(spec, options, error)) {
-    std::printf("FAIL %s\n", error.c_str());
+  Result<KmsSinkOptions> parsed = parseKmsSpec(spec);
+  if (!parsed) {
+    std::printf("FAIL %s\n", parsed.error().c_str());
     return 1;
   }
-  auto sink = openKmsSink(options, error);
-  check(sink != nullptr, "open " + spec + (sink ? ": " + sink->describe() : ": " + error));
-  if (!sink) return 1;
+  const KmsSinkOptions options = *parsed;
+  Result<std::unique_ptr<FrameSink>> opened = openKmsSink(options);
+  check(opened.ok(), "open " + spec + (opened ? ": " + (*opened)->describe() : ": " + opened.error()));
+  if (!opened) return 1;
+  std::unique_ptr<FrameSink> sink = std::move(*opened);
   const int W = options.width, H = options.height;
 
   // A second output on the card: the first holds DRM master.
-  std::string second_error;
-  auto second = openKmsSink(options, second_error);
-  check(!second && second_error.find("DRM master") != std::string::npos, "a second output is refused: " + second_error);
-  second.reset();
+  {
+    Result<std::unique_ptr<FrameSink>> second = openKmsSink(options);
+    check(!second && second.error().find("DRM master") != std::string::npos, "a second output is refused: " + second.error());
+  }
 
   // Paced flips: 12 frames take at least ~10 vblanks (vkms runs at 60 Hz). Few, as software
   // rendering under QEMU's TCG is slow.
   const auto t0 = Clock::now();
   ImageFrame frame;
-  bool all_written = true;
-  for (int i = 0; i < 12 && all_written; ++i) {
+  Result<void> written;
+  for (int i = 0; i < 12 && written; ++i) {
     frame.image = testFrame(W, H, i);
-    all_written = sink->write(frame);
+    written = sink->write(frame);
   }
   const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  check(all_written, "12 frames written" + (all_written ? "" : ": " + sink->lastError()));
+  check(written.ok(), "12 frames written" + (written ? "" : ": " + written.error()));
   check(seconds >= 10.0 / 60 * 0.9, "flips are paced by the display: 12 frames in " + std::to_string(seconds) + " s");
 
   // Same size: what was scanned out is what was drawn.
@@ -140,20 +146,21 @@ int main(int argc, char** argv) {
 
   // Flips continue after read-backs.
   frame.image = drawn;
-  const bool flipped = sink->write(frame) && sink->write(frame);
-  check(flipped, "flipping goes on after a read-back " + sink->lastError());
+  Result<void> flipped = sink->write(frame);
+  if (flipped) flipped = sink->write(frame);
+  check(flipped.ok(), "flipping goes on after a read-back " + flipped.error());
 
   // Errors: a connector or mode the card lacks.
   KmsSinkOptions wrong = options;
   wrong.connector = "HDMI-A-9";
   sink.reset();
-  bool refused = !openKmsSink(wrong, error);
-  check(refused && error.find("no connector HDMI-A-9") != std::string::npos, "unknown connector: " + error);
+  Result<std::unique_ptr<FrameSink>> refused = openKmsSink(wrong);
+  check(!refused && refused.error().find("no connector HDMI-A-9") != std::string::npos, "unknown connector: " + refused.error());
   wrong = options;
   wrong.width = 123;
   wrong.height = 45;
-  refused = !openKmsSink(wrong, error);
-  check(refused && error.find("offers no 123x45 mode") != std::string::npos, "unknown mode: " + error);
+  refused = openKmsSink(wrong);
+  check(!refused && refused.error().find("offers no 123x45 mode") != std::string::npos, "unknown mode: " + refused.error());
 
   std::printf("%s\n", failures ? "FAILED" : "all kms checks passed");
   return failures ? 1 : 0;

@@ -26,7 +26,7 @@
 #include "camera/camera_source.h"
 #include "camera/datasets/readers.h"
 #include "camera/device_buffer.h"
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 #include "camera/v4l2/v4l2_source.h"
 
 using namespace diminish;

@@ -81,9 +81,9 @@ int runRecord(const RecordArgs& a) {
   if (!opened) return fail(opened.error());
   hal::CameraSource& source = **opened;
 
-  std::string error;
-  auto sink = hal::ImageSequenceSink::open(a.dir, error, a.image_format);
-  if (!sink) return fail(error);
+  auto opened_sink = hal::ImageSequenceSink::open(a.dir, a.image_format);
+  if (!opened_sink) return fail(opened_sink.error());
+  std::unique_ptr<hal::ImageSequenceSink>& sink = *opened_sink;
 
   if (a.lock_controls) {
     for (const std::string& missing : source.lockControls())
@@ -133,8 +133,8 @@ int runRecord(const RecordArgs& a) {
     reported_missing = false;
     if (sink->frames() == 0) first_ns = frame.timestamp_ns;
     last_ns = frame.timestamp_ns;
-    if (!sink->write(frame)) {
-      rc = fail(sink->lastError());
+    if (Result<void> written = sink->write(frame); !written) {
+      rc = fail(written.error());
       break;
     }
   }

@@ -10,7 +10,7 @@
 #include <string>
 
 #include "camera/open_camera_source.h"
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 #include "diminish/build_config.h"
 #include "diminish/commands.h"
 #if DIMINISH_HAVE_V4L2
@@ -58,9 +58,9 @@ int runFeed(const FeedArgs& a) {
   out.device = a.device;
   out.format = *format;
   out.fps = a.fps > 0 ? a.fps : (source.info().nominal_fps > 0 ? source.info().nominal_fps : hal::kDefaultReplayFps);
-  std::string error;
-  auto sink = hal::openV4l2OutputSink(out, error);
-  if (!sink) return fail(error);
+  auto opened_sink = hal::openV4l2OutputSink(out);
+  if (!opened_sink) return fail(opened_sink.error());
+  hal::FrameSink& sink = **opened_sink;
 
   std::signal(SIGINT, onSignal);
   std::signal(SIGTERM, onSignal);
@@ -72,13 +72,13 @@ int runFeed(const FeedArgs& a) {
     if (status == hal::ReadStatus::EndOfStream) break;
     if (status == hal::ReadStatus::Error) return fail(source.lastError());
     if (status != hal::ReadStatus::Frame) continue;
-    if (!sink->write(frame)) return fail(sink->lastError());
+    if (Result<void> written_frame = sink.write(frame); !written_frame) return fail(written_frame.error());
     ++written;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - started).count();
   if (!a.quiet)
     std::printf("fed %lld frames into %s in %.2f s (%.1f fps)\n", static_cast<long long>(written),
-                sink->describe().c_str(), wall, wall > 0 ? written / wall : 0.0);
+                sink.describe().c_str(), wall, wall > 0 ? written / wall : 0.0);
   return written > 0 ? 0 : fail("the source gave no frame");
 #endif
 }

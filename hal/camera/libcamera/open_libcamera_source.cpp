@@ -22,7 +22,7 @@
 #include <optional>
 
 #include "camera/device_buffer.h"
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 
 namespace diminish::hal {
 namespace {
@@ -291,12 +291,11 @@ class LibcameraSource final : public CameraSource {
       frame.buffer_owner.reset();
       frame.image.release();
     }
-    std::string why;
-    const bool ok = convertToMat(*conversion_, m.data, m.size, int(sc.size.width), int(sc.size.height), int(sc.stride),
-                                 frame.image, why);
+    const Result<void> converted =
+        convertToMat(*conversion_, m.data, m.size, int(sc.size.width), int(sc.size.height), int(sc.stride), frame.image);
     s.requeue(request);
-    if (!ok) {
-      error_ = "libcamera: " + why;
+    if (!converted) {
+      error_ = "libcamera: " + converted.error();
       return ReadStatus::Error;
     }
     return ReadStatus::Frame;

@@ -23,7 +23,10 @@
 
 #include "camera/datasets/readers.h"
 #include "camera/device_buffer.h"
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/errno_text.h"
+#include "common/ioctl.h"
+#include "common/monotonic_clock.h"
+#include "common/pixel_conversion.h"
 
 namespace diminish::hal {
 
@@ -32,23 +35,8 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-int xioctl(int fd, unsigned long request, void* arg) {
-  int r;
-  do r = ioctl(fd, request, arg);
-  while (r == -1 && errno == EINTR);
-  return r;
-}
-
 // errno values that mean the device went away (unplugged, unbound, driver removed).
 bool isGone(int err) { return err == ENODEV || err == ENXIO; }
-
-std::string errnoText(const std::string& what, int err) { return what + ": " + std::strerror(err); }
-
-int64_t monotonicNowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return int64_t(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
 
 struct Capabilities {
   std::string card, bus, driver;
@@ -716,9 +704,10 @@ class V4l2Source final : public CameraSource {
     } else {
       // Write into the frame's own image only when nothing else shares it (and it is not a wrapper).
       if (!frame.image.u || frame.image.u->refcount > 1) frame.image.release();
-      std::string why;
-      if (!convertToMat(format_, slot.buffer.data, slot.buffer.bytes_used, width_, height_, stride_, frame.image, why)) {
-        error_ = s.path + ": " + why;  // a corrupt frame (a torn MJPEG): skip it, the stream goes on
+      const Result<void> converted =
+          convertToMat(format_, slot.buffer.data, slot.buffer.bytes_used, width_, height_, stride_, frame.image);
+      if (!converted) {
+        error_ = s.path + ": " + converted.error();  // a corrupt frame (a torn MJPEG): skip it, the stream goes on
         return ReadStatus::Timeout;
       }
     }

@@ -19,6 +19,8 @@
 #include <map>
 #include <optional>
 
+#include "common/errno_text.h"
+#include "common/monotonic_clock.h"
 #include "gpio/press_classifier.h"
 
 namespace diminish::hal {
@@ -26,17 +28,9 @@ namespace {
 
 constexpr const char* kConsumer = "diminish";
 
-int64_t monotonicNowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return int64_t(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
 bool allDigits(const std::string& s) {
   return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return c >= '0' && c <= '9'; });
 }
-
-std::string errnoText() { return std::strerror(errno); }
 
 std::vector<std::string> chipPaths() {
   std::vector<std::string> paths;
@@ -285,45 +279,39 @@ class GpiodButtonSource final : public ButtonSource {
     if (epoll_fd_ >= 0) close(epoll_fd_);
   }
 
-  bool open(std::string& error) {
+  Result<void> open() {
     epoll_fd_ = epoll_create1(EPOLL_CLOEXEC);
     timer_fd_ = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
-    if (epoll_fd_ < 0 || timer_fd_ < 0 || !watch(timer_fd_)) {
-      error = "gpio: cannot create the event fds: " + errnoText();
-      return false;
-    }
+    if (epoll_fd_ < 0 || timer_fd_ < 0 || !watch(timer_fd_))
+      return Failure{"gpio: cannot create the event fds: " + errnoText()};
     const int64_t debounce = int64_t(config_.debounce_ms) * 1'000'000;
     const int64_t long_press = int64_t(config_.long_press_ms) * 1'000'000;
     for (const GpioLineConfig& line : config_.buttons) {
       auto button = std::make_unique<Button>(line.name, PressClassifier(debounce, long_press));
-      if (!requestLine(line, false, button->line, error)) return false;
+      if (Result<void> requested = requestLine(line, false, button->line); !requested) return requested;
       const std::optional<bool> level = button->line.active();
       button->classifier = PressClassifier(debounce, long_press, level.value_or(false));
-      if (!watch(button->line.fd())) {
-        error = "gpio button '" + line.name + "': cannot watch its event fd: " + errnoText();
-        return false;
-      }
+      if (!watch(button->line.fd()))
+        return Failure{"gpio button '" + line.name + "': cannot watch its event fd: " + errnoText()};
       buttons_.push_back(std::move(button));
     }
     if (config_.led) {
       led_ = std::make_unique<RequestedLine>();
-      if (!requestLine(*config_.led, true, *led_, error)) return false;
+      if (Result<void> requested = requestLine(*config_.led, true, *led_); !requested) return requested;
     }
-    return true;
+    return {};
   }
 
   int fd() const override { return epoll_fd_; }
 
-  bool readEvents(std::vector<ButtonEvent>& events) override {
+  Result<void> readEvents(std::vector<ButtonEvent>& events) override {
     uint64_t expirations = 0;
     [[maybe_unused]] const ssize_t r = read(timer_fd_, &expirations, sizeof expirations);  // EAGAIN when not expired
-    bool ok = true;
+    std::string error;  // the last button that failed; empty (nothing allocated) when all read
     for (auto& button : buttons_) {
       presses_.clear();
-      if (!button->line.drainEdges([&](bool active, int64_t t) { button->classifier.edge(active, t, presses_); })) {
-        error_ = "gpio button '" + button->name + "': reading edge events failed: " + errnoText();
-        ok = false;
-      }
+      if (!button->line.drainEdges([&](bool active, int64_t t) { button->classifier.edge(active, t, presses_); }))
+        error = "gpio button '" + button->name + "': reading edge events failed: " + errnoText();
       const int64_t now = monotonicNowNs();
       // The v1 uAPI reads the level after the interrupt, so a fast bounce can report one level
       // twice and miss the other: reconcile with the level the line has now.
@@ -333,14 +321,14 @@ class GpiodButtonSource final : public ButtonSource {
       for (const ClassifiedPress& p : presses_) events.push_back({button->name, p.kind, p.pressed_at_ns, p.duration_ns});
     }
     armTimer();
-    return ok;
+    if (!error.empty()) return Failure{std::move(error)};
+    return {};
   }
 
-  void setIndicator(bool on) override {
-    if (led_ && !led_->setActive(on)) error_ = "gpio led: cannot set the line: " + errnoText();
+  Result<void> setIndicator(bool on) override {
+    if (led_ && !led_->setActive(on)) return Failure{"gpio led: cannot set the line: " + errnoText()};
+    return {};
   }
-
-  std::string lastError() const override { return error_; }
 
  private:
   bool watch(int fd) {
@@ -350,22 +338,16 @@ class GpiodButtonSource final : public ButtonSource {
     return epoll_ctl(epoll_fd_, EPOLL_CTL_ADD, fd, &event) == 0;
   }
 
-  bool requestLine(const GpioLineConfig& line, bool output, RequestedLine& requested, std::string& error) {
+  Result<void> requestLine(const GpioLineConfig& line, bool output, RequestedLine& requested) {
     const std::string what = (output ? "gpio led" : "gpio button '" + line.name + "'") + " (chip '" + line.chip +
                              "', line '" + line.line + "'): ";
     gpiod_chip* chip = chips_.count(line.chip) ? chips_[line.chip] : openChip(line.chip);
-    if (!chip) {
-      error = what + "no such GPIO chip (chips here: " + describeChips() + ")";
-      return false;
-    }
+    if (!chip) return Failure{what + "no such GPIO chip (chips here: " + describeChips() + ")"};
     chips_[line.chip] = chip;
     std::string why;
     const int offset = lineOffset(chip, line, why);
-    if (offset < 0 || !requested.request(chip, offset, line, output, why)) {
-      error = what + why;
-      return false;
-    }
-    return true;
+    if (offset < 0 || !requested.request(chip, offset, line, output, why)) return Failure{what + why};
+    return {};
   }
 
   void armTimer() {
@@ -388,15 +370,14 @@ class GpiodButtonSource final : public ButtonSource {
   std::vector<std::unique_ptr<Button>> buttons_;
   std::unique_ptr<RequestedLine> led_;
   std::vector<ClassifiedPress> presses_;
-  std::string error_;
 };
 
 }  // namespace
 
-std::unique_ptr<ButtonSource> openGpiodButtonSource(const ButtonConfig& config, std::string& error) {
+Result<std::unique_ptr<ButtonSource>> openGpiodButtonSource(const ButtonConfig& config) {
   auto source = std::make_unique<GpiodButtonSource>(config);
-  if (!source->open(error)) return nullptr;
-  return source;
+  if (Result<void> opened = source->open(); !opened) return Failure{opened.error()};
+  return std::unique_ptr<ButtonSource>(std::move(source));
 }
 
 }  // namespace diminish::hal

@@ -9,8 +9,8 @@
 
 namespace diminish::hal {
 
-// `config` is already validated (names, bias, times). Null and `error` naming the line and what
-// is wrong (no such chip, with the chips there are; no such line; line busy) on failure.
-std::unique_ptr<ButtonSource> openGpiodButtonSource(const ButtonConfig& config, std::string& error);
+// `config` is already validated (names, bias, times). A failure names the line and what is wrong
+// (no such chip, with the chips there are; no such line; line busy).
+Result<std::unique_ptr<ButtonSource>> openGpiodButtonSource(const ButtonConfig& config);
 
 }  // namespace diminish::hal

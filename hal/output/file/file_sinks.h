@@ -17,9 +17,9 @@ namespace diminish::hal {
 
 class NullSink final : public FrameSink {
  public:
-  bool write(const ImageFrame&) override {
+  Result<void> write(const ImageFrame&) override {
     ++frames_;
-    return true;
+    return {};
   }
   std::string describe() const override { return "null"; }
   uint64_t frames() const { return frames_; }
@@ -34,9 +34,8 @@ class VideoFileSink final : public FrameSink {
  public:
   // `max_bytes`: the file stops growing past about this size (checked every 30 frames); 0: no limit.
   VideoFileSink(std::filesystem::path file, double fps, uint64_t max_bytes = 0);
-  bool write(const ImageFrame& frame) override;
+  Result<void> write(const ImageFrame& frame) override;
   std::string describe() const override { return "file:" + file_.string(); }
-  std::string lastError() const override { return error_; }
 
  private:
   std::filesystem::path file_;
@@ -46,7 +45,6 @@ class VideoFileSink final : public FrameSink {
   cv::VideoWriter writer_;
   cv::Size size_;
   cv::Mat colour_;  // grey frames become BGR here for a colour file
-  std::string error_;
 };
 
 // DIR/000000.png, DIR/000001.png, ... and DIR/rgb.txt with one `seconds filename` line per frame
@@ -57,12 +55,11 @@ class ImageSequenceSink final : public FrameSink {
  public:
   // Creates `dir` if needed; refuses one that already holds an rgb.txt (no silent overwrite).
   // `max_bytes`: no image is written once the images written add up to this; 0: no limit.
-  static std::unique_ptr<ImageSequenceSink> open(const std::filesystem::path& dir, std::string& error,
-                                                 std::string extension = "png", uint64_t max_bytes = 0);
+  static Result<std::unique_ptr<ImageSequenceSink>> open(const std::filesystem::path& dir, std::string extension = "png",
+                                                         uint64_t max_bytes = 0);
   ~ImageSequenceSink() override;
-  bool write(const ImageFrame& frame) override;
+  Result<void> write(const ImageFrame& frame) override;
   std::string describe() const override { return "file:" + dir_.string() + "/"; }
-  std::string lastError() const override { return error_; }
   uint64_t frames() const { return count_; }
   uint64_t bytesWritten() const { return bytes_; }
 
@@ -74,7 +71,6 @@ class ImageSequenceSink final : public FrameSink {
   std::FILE* index_ = nullptr;
   uint64_t count_ = 0;
   int64_t last_ns_ = 0;
-  std::string error_;
 };
 
 }  // namespace diminish::hal

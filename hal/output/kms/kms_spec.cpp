@@ -5,7 +5,7 @@
 
 namespace diminish::hal {
 
-bool parseKmsSpec(const std::string& spec, KmsSinkOptions& options, std::string& error) {
+Result<KmsSinkOptions> parseKmsSpec(const std::string& spec) {
   std::vector<std::string> fields;
   size_t start = 0;
   for (;;) {
@@ -15,11 +15,8 @@ bool parseKmsSpec(const std::string& spec, KmsSinkOptions& options, std::string&
     start = colon + 1;
   }
   const std::string usage = " (expected kms[:CARD[:CONNECTOR[:WxH]]], e.g. kms:card0:HDMI-A-1:1920x1080)";
-  if (fields[0] != "kms" || fields.size() > 4) {
-    error = "bad KMS output spec '" + spec + "'" + usage;
-    return false;
-  }
-  options = {};
+  if (fields[0] != "kms" || fields.size() > 4) return Failure{"bad KMS output spec '" + spec + "'" + usage};
+  KmsSinkOptions options;
   if (fields.size() > 1) options.card = fields[1];
   if (fields.size() > 2) options.connector = fields[2];
   if (fields.size() > 3 && !fields[3].empty()) {
@@ -29,16 +26,12 @@ bool parseKmsSpec(const std::string& spec, KmsSinkOptions& options, std::string&
       const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), value);
       return ec == std::errc() && end == s.data() + s.size() && value > 0;
     };
-    if (x == std::string::npos || !number(size.substr(0, x), options.width) || !number(size.substr(x + 1), options.height)) {
-      error = "bad mode size '" + size + "' in KMS output spec '" + spec + "'" + usage;
-      return false;
-    }
+    if (x == std::string::npos || !number(size.substr(0, x), options.width) || !number(size.substr(x + 1), options.height))
+      return Failure{"bad mode size '" + size + "' in KMS output spec '" + spec + "'" + usage};
   }
-  if (options.card.find('/') != std::string::npos && options.card.rfind("/dev/dri/", 0) != 0) {
-    error = "KMS card '" + options.card + "' is not under /dev/dri" + usage;
-    return false;
-  }
-  return true;
+  if (options.card.find('/') != std::string::npos && options.card.rfind("/dev/dri/", 0) != 0)
+    return Failure{"KMS card '" + options.card + "' is not under /dev/dri" + usage};
+  return options;
 }
 
 }  // namespace diminish::hal

@@ -3,11 +3,9 @@
 #pragma once
 
 #include <memory>
-#include <optional>
 #include <string>
 
-#include <opencv2/core.hpp>
-
+#include "core/result.h"
 #include "diminish/build_config.h"
 #include "output/frame_sink.h"
 
@@ -21,29 +19,19 @@ struct KmsSinkOptions {
   int width = 0, height = 0;
 };
 
-// "kms", "kms:card0", "kms::HDMI-A-1", "kms:card0:Virtual-1:640x480", "kms:::800x600". False with
-// `error` on anything else. Built with or without KMS (a spec is checked before the backend).
-bool parseKmsSpec(const std::string& spec, KmsSinkOptions& options, std::string& error);
+// "kms", "kms:card0", "kms::HDMI-A-1", "kms:card0:Virtual-1:640x480", "kms:::800x600". A failure
+// on anything else. Built with or without KMS (a spec is checked before the backend).
+Result<KmsSinkOptions> parseKmsSpec(const std::string& spec);
 
 #if DIMINISH_HAVE_KMS
 // Opens the card, becomes DRM master (a clear error when another program holds the display),
 // picks connector, CRTC and mode, and makes an EGL window surface on GBM. write() draws the frame
 // letterboxed with GLES and queues a page flip; it waits (at most 1 s) only for the previous flip,
 // so frames are paced by the display's flip events. The destructor restores the CRTC it found.
-std::unique_ptr<FrameSink> openKmsSink(const KmsSinkOptions& options, std::string& error);
-
-// For tests (vkms): what the CRTC of a KMS sink scans out now, read back through the card's
-// writeback connector, as CV_8UC3 BGR of the mode's size. nullopt with `error` when `sink` is not
-// a KMS sink, has shown nothing yet, or the card has no writeback connector.
-std::optional<cv::Mat> readBackKmsScanout(FrameSink& sink, std::string& error);
+Result<std::unique_ptr<FrameSink>> openKmsSink(const KmsSinkOptions& options);
 #else
-inline std::unique_ptr<FrameSink> openKmsSink(const KmsSinkOptions&, std::string& error) {
-  error = "KMS output not built (configure with DIMINISH_WITH_KMS=ON, libdrm-dev and libgbm-dev)";
-  return nullptr;
-}
-inline std::optional<cv::Mat> readBackKmsScanout(FrameSink&, std::string& error) {
-  error = "KMS output not built";
-  return std::nullopt;
+inline Result<std::unique_ptr<FrameSink>> openKmsSink(const KmsSinkOptions&) {
+  return Failure{"KMS output not built (configure with DIMINISH_WITH_KMS=ON, libdrm-dev and libgbm-dev)"};
 }
 #endif
 

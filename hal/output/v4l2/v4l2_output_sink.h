@@ -6,7 +6,7 @@
 #include <memory>
 #include <string>
 
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 #include "output/frame_sink.h"
 
 namespace diminish::hal {
@@ -17,7 +17,7 @@ struct V4l2OutputOptions {
   double fps = 30;                           // announced to readers (VIDIOC_S_PARM), 0: leave as is
 };
 
-// Null and `error` when the device cannot be opened or is not an output device.
-std::unique_ptr<FrameSink> openV4l2OutputSink(const V4l2OutputOptions& options, std::string& error);
+// A failure when the device cannot be opened or is not an output device.
+Result<std::unique_ptr<FrameSink>> openV4l2OutputSink(const V4l2OutputOptions& options);
 
 }  // namespace diminish::hal

@@ -159,15 +159,15 @@ ButtonConfig withButtons(std::vector<GpioLineConfig> lines) {
 }
 
 TEST(OpenButtonSource, EmptyConfigGivesASourceWhoseFdNeverFires) {
-  std::string error;
-  auto source = openButtonSource({}, error);
-  ASSERT_TRUE(source) << error;
-  pollfd p{source->fd(), POLLIN, 0};
+  auto opened = openButtonSource({});
+  ASSERT_TRUE(opened) << opened.error();
+  ButtonSource& source = **opened;
+  pollfd p{source.fd(), POLLIN, 0};
   EXPECT_EQ(poll(&p, 1, 20), 0);
   std::vector<ButtonEvent> events;
-  EXPECT_TRUE(source->readEvents(events));
+  EXPECT_TRUE(source.readEvents(events));
   EXPECT_TRUE(events.empty());
-  source->setIndicator(true);  // no LED: a no-op
+  EXPECT_TRUE(source.setIndicator(true));  // no LED: a no-op
 }
 
 TEST(OpenButtonSource, BadConfigIsRefusedWithTheReason) {
@@ -186,16 +186,17 @@ TEST(OpenButtonSource, BadConfigIsRefusedWithTheReason) {
   times.long_press_ms = 10;
   cases.push_back({times, "long_press_ms must be longer than debounce_ms"});
   for (const Case& c : cases) {
-    std::string error;
-    EXPECT_FALSE(openButtonSource(c.config, error));
-    EXPECT_NE(error.find(c.expected), std::string::npos) << error;
+    const auto source = openButtonSource(c.config);
+    EXPECT_FALSE(source);
+    EXPECT_NE(source.error().find(c.expected), std::string::npos) << source.error();
   }
 }
 
 TEST(OpenButtonSource, MissingChipNamesTheButtonTheChipAndWhatIsThere) {
   ButtonConfig config = withButtons({line("a", "no-such-gpio-chip", "3")});
-  std::string error;
-  EXPECT_FALSE(openButtonSource(config, error));
+  const auto source = openButtonSource(config);
+  EXPECT_FALSE(source);
+  const std::string& error = source.error();
 #if DIMINISH_HAVE_GPIOD
   EXPECT_NE(error.find("gpio button 'a'"), std::string::npos) << error;
   EXPECT_NE(error.find("no such GPIO chip"), std::string::npos) << error;

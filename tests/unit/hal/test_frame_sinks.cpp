@@ -61,15 +61,17 @@ std::vector<cv::Mat> readAll(CameraSource& source, std::vector<int64_t>* stamps 
 }  // namespace
 
 TEST(FrameSinkSpec, RefusesWhatItCannotOpen) {
-  std::string error;
-  EXPECT_TRUE(openFrameSink("null", error)) << error;
+  const auto null = openFrameSink("null");
+  EXPECT_TRUE(null) << null.error();
   for (const std::string spec : {"", "bogus", "file:", "file:out.txt", "kms:a:b:c:d", "kms:card0:X:12x", "v4l2-out:",
                                  "v4l2-out:/dev/video3:H264"}) {
-    EXPECT_FALSE(openFrameSink(spec, error)) << spec;
-    EXPECT_FALSE(error.empty()) << spec;
+    const auto sink = openFrameSink(spec);
+    EXPECT_FALSE(sink) << spec;
+    EXPECT_FALSE(sink.error().empty()) << spec;
   }
-  EXPECT_FALSE(openFrameSink("v4l2-out:/dev/diminish-no-such-output", error));
-  EXPECT_THAT(error, HasSubstr("/dev/diminish-no-such-output"));
+  const auto missing = openFrameSink("v4l2-out:/dev/diminish-no-such-output");
+  EXPECT_FALSE(missing);
+  EXPECT_THAT(missing.error(), HasSubstr("/dev/diminish-no-such-output"));
 }
 
 TEST(FrameSinkSpec, ParsesWithoutOpening) {
@@ -93,19 +95,21 @@ TEST(FrameSinkSpec, ParsesWithoutOpening) {
 // An image folder left writing stops at its byte limit, says so, and stays readable.
 TEST(ImageSequenceSink, StopsAtItsSizeLimit) {
   TempDir tmp;
-  std::string error;
   OutputLimits limits;
   limits.max_file_bytes = 200'000;
-  auto sink = openFrameSink("file:" + (tmp / "seq").string() + "/", error, limits);
-  ASSERT_TRUE(sink) << error;
+  auto opened = openFrameSink("file:" + (tmp / "seq").string() + "/", limits);
+  ASSERT_TRUE(opened) << opened.error();
+  std::unique_ptr<FrameSink>& sink = *opened;
   EXPECT_EQ(sink->describe(), "file:" + (tmp / "seq").string() + "/");
   cv::Mat noise(240, 320, CV_8UC3);
   cv::randu(noise, 0, 255);  // incompressible: about 230 kB a PNG
   ImageFrame frame;
   frame.image = noise;
-  EXPECT_TRUE(sink->write(frame)) << sink->lastError();
-  EXPECT_FALSE(sink->write(frame));
-  EXPECT_THAT(sink->lastError(), HasSubstr("reached its size limit"));
+  Result<void> written = sink->write(frame);
+  EXPECT_TRUE(written) << written.error();
+  written = sink->write(frame);
+  EXPECT_FALSE(written);
+  EXPECT_THAT(written.error(), HasSubstr("reached its size limit"));
   EXPECT_FALSE(sink->write(frame));
   sink.reset();
   EXPECT_TRUE(fs::exists(tmp / "seq" / "000000.png"));
@@ -129,21 +133,23 @@ TEST(ImageSequenceSink, WritesASequenceTheReplayReadsBackWithItsTimes) {
   const std::vector<cv::Mat> originals = readAll(**source);
   ASSERT_EQ(originals.size(), 6u);
 
-  std::string error;
-  auto sink = openFrameSink("file:" + (tmp / "seq").string() + "/", error);
-  ASSERT_TRUE(sink) << error;
+  auto opened = openFrameSink("file:" + (tmp / "seq").string() + "/");
+  ASSERT_TRUE(opened) << opened.error();
+  std::unique_ptr<FrameSink>& sink = *opened;
   const std::vector<int64_t> times = {1'000'000'000, 1'033'333'333, 1'066'666'667, 1'066'666'667, 1'200'000'000,
                                       1'233'000'001};
   for (size_t k = 0; k < originals.size(); ++k) {
     ImageFrame f;
     f.image = originals[k];
     f.timestamp_ns = times[k];
-    ASSERT_TRUE(sink->write(f)) << sink->lastError();
+    const Result<void> written = sink->write(f);
+    ASSERT_TRUE(written) << written.error();
   }
   sink.reset();
   // A second sink on the same folder would overwrite a recording: refused.
-  EXPECT_FALSE(openFrameSink("file:" + (tmp / "seq").string() + "/", error));
-  EXPECT_THAT(error, HasSubstr("already holds a recording"));
+  const auto second = openFrameSink("file:" + (tmp / "seq").string() + "/");
+  EXPECT_FALSE(second);
+  EXPECT_THAT(second.error(), HasSubstr("already holds a recording"));
 
   auto back = openReplaySource((tmp / "seq").string(), options);
   ASSERT_TRUE(back) << back.error();
@@ -171,19 +177,21 @@ TEST(VideoFileSink, WritesAVideoTheReplayReads) {
   options.replay.end = 8;
   auto source = openReplaySource(cube.string(), options);
   ASSERT_TRUE(source) << source.error();
-  std::string error;
-  auto sink = openFrameSink("file:" + (tmp / "out.avi").string(), error);
-  ASSERT_TRUE(sink) << error;
+  auto opened = openFrameSink("file:" + (tmp / "out.avi").string());
+  ASSERT_TRUE(opened) << opened.error();
+  std::unique_ptr<FrameSink>& sink = *opened;
   const std::vector<cv::Mat> originals = readAll(**source);
   for (const cv::Mat& m : originals) {
     ImageFrame f;
     f.image = m;  // grey into a colour video
-    ASSERT_TRUE(sink->write(f)) << sink->lastError();
+    const Result<void> written = sink->write(f);
+    ASSERT_TRUE(written) << written.error();
   }
   ImageFrame wrong;
   wrong.image = cv::Mat(10, 10, CV_8UC3, cv::Scalar::all(0));
-  EXPECT_FALSE(sink->write(wrong));
-  EXPECT_THAT(sink->lastError(), HasSubstr("size changed"));
+  const Result<void> refused = sink->write(wrong);
+  EXPECT_FALSE(refused);
+  EXPECT_THAT(refused.error(), HasSubstr("size changed"));
   sink.reset();
   auto back = openReplaySource((tmp / "out.avi").string(), options);
   ASSERT_TRUE(back) << back.error();

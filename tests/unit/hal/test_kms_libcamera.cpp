@@ -22,9 +22,9 @@ TEST(KmsSpec, FieldsAreOptionalAndPositional) {
                                          {"kms::HDMI-A-1", "", "HDMI-A-1", 0, 0},
                                          {"kms:card0:Virtual-1:640x480", "card0", "Virtual-1", 640, 480},
                                          {"kms:::1920x1080", "", "", 1920, 1080}}) {
-    KmsSinkOptions options;
-    std::string error;
-    ASSERT_TRUE(parseKmsSpec(c.spec, options, error)) << c.spec << ": " << error;
+    const Result<KmsSinkOptions> parsed = parseKmsSpec(c.spec);
+    ASSERT_TRUE(parsed) << c.spec << ": " << parsed.error();
+    const KmsSinkOptions& options = *parsed;
     EXPECT_EQ(options.card, c.card) << c.spec;
     EXPECT_EQ(options.connector, c.connector) << c.spec;
     EXPECT_EQ(options.width, c.width) << c.spec;
@@ -35,18 +35,18 @@ TEST(KmsSpec, FieldsAreOptionalAndPositional) {
 TEST(KmsSpec, MalformedSpecsAreRefusedWithTheExpectedForm) {
   for (const std::string spec : {"kmsx", "drm:card0", "kms:card0:HDMI-A-1:640", "kms:card0:HDMI-A-1:640x", "kms:card0:HDMI-A-1:x480",
                                  "kms:card0:HDMI-A-1:0x480", "kms:card0:HDMI-A-1:640x480:60", "kms:/tmp/card0"}) {
-    KmsSinkOptions options;
-    std::string error;
-    EXPECT_FALSE(parseKmsSpec(spec, options, error)) << spec;
-    EXPECT_NE(error.find("kms[:CARD[:CONNECTOR[:WxH]]]"), std::string::npos) << spec << ": " << error;
+    const Result<KmsSinkOptions> parsed = parseKmsSpec(spec);
+    EXPECT_FALSE(parsed) << spec;
+    EXPECT_NE(parsed.error().find("kms[:CARD[:CONNECTOR[:WxH]]]"), std::string::npos) << spec << ": " << parsed.error();
   }
 }
 
 TEST(KmsSink, MissingCardIsAClearError) {
   KmsSinkOptions options;
   options.card = "card97";
-  std::string error;
-  EXPECT_FALSE(openKmsSink(options, error));
+  const auto sink = openKmsSink(options);
+  EXPECT_FALSE(sink);
+  const std::string& error = sink.error();
 #if DIMINISH_HAVE_KMS
   EXPECT_NE(error.find("cannot open /dev/dri/card97"), std::string::npos) << error;
 #else
@@ -60,8 +60,9 @@ TEST(KmsSink, NoCardAtAllIsAClearError) {
   for (const auto& e : std::filesystem::directory_iterator("/dev/dri", ec))
     any_card = any_card || e.path().filename().string().rfind("card", 0) == 0;
   if (any_card) GTEST_SKIP() << "this machine has a DRM card";
-  std::string error;
-  EXPECT_FALSE(openKmsSink({}, error));
+  const auto sink = openKmsSink({});
+  EXPECT_FALSE(sink);
+  const std::string& error = sink.error();
 #if DIMINISH_HAVE_KMS
   EXPECT_NE(error.find("no DRM card under /dev/dri"), std::string::npos) << error;
 #endif

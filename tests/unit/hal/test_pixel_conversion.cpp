@@ -7,10 +7,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 #include "hal_test_support.h"
 
 using namespace diminish::hal;
+using diminish::Result;
 using diminish::test::vispImages;
 
 namespace {
@@ -48,16 +49,18 @@ TEST(PixelConversion, Yuv422BytesOfKnownColours) {
   image.colRange(0, 2).setTo(cv::Scalar(0, 0, 255));    // red (BGR)
   image.colRange(2, 4).setTo(cv::Scalar(255, 255, 255));  // white
   std::vector<uint8_t> bytes;
-  std::string error;
-  ASSERT_TRUE(convertFromMat(image, PixelFormat::YUYV, bytes, error)) << error;
+  Result<void> r = convertFromMat(image, PixelFormat::YUYV, bytes);
+  ASSERT_TRUE(r) << r.error();
   ASSERT_EQ(bytes.size(), 2u * 4 * 2);
   EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.begin() + 8), (std::vector<uint8_t>{82, 90, 82, 240, 235, 128, 235, 128}));
-  ASSERT_TRUE(convertFromMat(image, PixelFormat::UYVY, bytes, error)) << error;
+  r = convertFromMat(image, PixelFormat::UYVY, bytes);
+  ASSERT_TRUE(r) << r.error();
   EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.begin() + 4), (std::vector<uint8_t>{90, 82, 240, 82}));
   // And back: OpenCV's YUYV reader gives red and white again (within a level or two).
-  ASSERT_TRUE(convertFromMat(image, PixelFormat::YUYV, bytes, error));
+  ASSERT_TRUE(convertFromMat(image, PixelFormat::YUYV, bytes));
   cv::Mat back;
-  ASSERT_TRUE(convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 4, 2, 8, back, error)) << error;
+  r = convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 4, 2, 8, back);
+  ASSERT_TRUE(r) << r.error();
   EXPECT_LE(cv::norm(back, image, cv::NORM_INF), 3.0);
 }
 
@@ -73,13 +76,13 @@ TEST(PixelConversion, RoundTripsARealImageThroughEveryFormat) {
   for (const Case c : {Case{PixelFormat::BGR24, 99}, Case{PixelFormat::RGB24, 99}, Case{PixelFormat::YUYV, 33},
                        Case{PixelFormat::UYVY, 33}, Case{PixelFormat::NV12, 30}, Case{PixelFormat::GREY, 99}}) {
     std::vector<uint8_t> bytes;
-    std::string error;
-    ASSERT_TRUE(convertFromMat(image, c.format, bytes, error)) << toString(c.format) << ": " << error;
+    Result<void> r = convertFromMat(image, c.format, bytes);
+    ASSERT_TRUE(r) << toString(c.format) << ": " << r.error();
     const int stride = minimalStride(c.format, image.cols);
     EXPECT_EQ(bytes.size(), imageBytes(c.format, image.cols, image.rows, stride));
     cv::Mat back;
-    ASSERT_TRUE(convertToMat(c.format, bytes.data(), bytes.size(), image.cols, image.rows, stride, back, error))
-        << toString(c.format) << ": " << error;
+    r = convertToMat(c.format, bytes.data(), bytes.size(), image.cols, image.rows, stride, back);
+    ASSERT_TRUE(r) << toString(c.format) << ": " << r.error();
     const cv::Mat& want = c.format == PixelFormat::GREY ? grey : image;
     ASSERT_EQ(back.type(), want.type()) << toString(c.format);
     EXPECT_GE(psnr(back, want), c.min_psnr) << toString(c.format);
@@ -91,16 +94,16 @@ TEST(PixelConversion, PaddedStridesReadTheSameImage) {
   if (image.empty()) GTEST_SKIP() << "visp-images-data is not installed";
   for (PixelFormat f : {PixelFormat::YUYV, PixelFormat::NV12, PixelFormat::GREY, PixelFormat::BGR24}) {
     std::vector<uint8_t> packed;
-    std::string error;
-    ASSERT_TRUE(convertFromMat(image, f, packed, error));
+    ASSERT_TRUE(convertFromMat(image, f, packed));
     const int tight = minimalStride(f, image.cols), padded = tight + 64;
     const int lines = f == PixelFormat::NV12 ? image.rows * 3 / 2 : image.rows;
     std::vector<uint8_t> spaced(size_t(padded) * lines, 0xAB);
     for (int y = 0; y < lines; ++y)
       std::copy_n(packed.data() + size_t(y) * tight, tight, spaced.data() + size_t(y) * padded);
     cv::Mat a, b;
-    ASSERT_TRUE(convertToMat(f, packed.data(), packed.size(), image.cols, image.rows, tight, a, error));
-    ASSERT_TRUE(convertToMat(f, spaced.data(), spaced.size(), image.cols, image.rows, padded, b, error)) << error;
+    ASSERT_TRUE(convertToMat(f, packed.data(), packed.size(), image.cols, image.rows, tight, a));
+    const Result<void> r = convertToMat(f, spaced.data(), spaced.size(), image.cols, image.rows, padded, b);
+    ASSERT_TRUE(r) << r.error();
     EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << toString(f);
   }
 }
@@ -111,27 +114,30 @@ TEST(PixelConversion, DecodesMjpeg) {
   std::vector<uint8_t> jpeg;
   ASSERT_TRUE(cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 95}));
   cv::Mat back;
-  std::string error;
-  ASSERT_TRUE(convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols, image.rows, 0, back, error)) << error;
+  Result<void> r = convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols, image.rows, 0, back);
+  ASSERT_TRUE(r) << r.error();
   EXPECT_GE(psnr(back, image), 30.0);
   // A frame torn in transfer, or of another size than negotiated, is refused.
   std::vector<uint8_t> junk(jpeg.size(), 0x55);
-  EXPECT_FALSE(convertToMat(PixelFormat::MJPEG, junk.data(), junk.size(), image.cols, image.rows, 0, back, error));
-  EXPECT_NE(error.find("no JPEG"), std::string::npos) << error;
-  EXPECT_FALSE(convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols + 2, image.rows, 0, back, error));
+  r = convertToMat(PixelFormat::MJPEG, junk.data(), junk.size(), image.cols, image.rows, 0, back);
+  EXPECT_FALSE(r);
+  EXPECT_NE(r.error().find("no JPEG"), std::string::npos) << r.error();
+  EXPECT_FALSE(convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols + 2, image.rows, 0, back));
 }
 
 TEST(PixelConversion, RefusesBadBuffers) {
   std::vector<uint8_t> bytes(100);
   cv::Mat out;
-  std::string error;
-  EXPECT_FALSE(convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 16, 16, 32, out, error));
-  EXPECT_NE(error.find("needed"), std::string::npos) << error;
-  EXPECT_FALSE(convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 3, 2, 6, out, error));
-  EXPECT_NE(error.find("even width"), std::string::npos) << error;
-  EXPECT_FALSE(convertToMat(PixelFormat::BGR24, bytes.data(), bytes.size(), 10, 2, 20, out, error));
-  EXPECT_NE(error.find("stride"), std::string::npos) << error;
-  EXPECT_FALSE(convertFromMat(cv::Mat(3, 3, CV_8UC3), PixelFormat::NV12, bytes, error));
-  EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_16UC1), PixelFormat::GREY, bytes, error));
-  EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_8UC3), PixelFormat::MJPEG, bytes, error));
+  Result<void> r = convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 16, 16, 32, out);
+  EXPECT_FALSE(r);
+  EXPECT_NE(r.error().find("needed"), std::string::npos) << r.error();
+  r = convertToMat(PixelFormat::YUYV, bytes.data(), bytes.size(), 3, 2, 6, out);
+  EXPECT_FALSE(r);
+  EXPECT_NE(r.error().find("even width"), std::string::npos) << r.error();
+  r = convertToMat(PixelFormat::BGR24, bytes.data(), bytes.size(), 10, 2, 20, out);
+  EXPECT_FALSE(r);
+  EXPECT_NE(r.error().find("stride"), std::string::npos) << r.error();
+  EXPECT_FALSE(convertFromMat(cv::Mat(3, 3, CV_8UC3), PixelFormat::NV12, bytes));
+  EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_16UC1), PixelFormat::GREY, bytes));
+  EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_8UC3), PixelFormat::MJPEG, bytes));
 }

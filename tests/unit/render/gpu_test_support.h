@@ -10,12 +10,12 @@
 namespace diminish::test {
 
 inline hal::GpuContext& gpuContext() {
-  static hal::GpuContext::Created created = hal::GpuContext::create();
-  if (!created.context) {
-    std::fprintf(stderr, "SKIP: %s\n", created.error.c_str());
+  static Result<std::unique_ptr<hal::GpuContext>> created = hal::GpuContext::create();
+  if (!created) {
+    std::fprintf(stderr, "SKIP: %s\n", created.error().c_str());
     std::exit(77);
   }
-  return *created.context;
+  return **created;
 }
 
 }  // namespace diminish::test

@@ -29,10 +29,10 @@ TEST(GpuContext, ErrorNamesWhatWasTried) {
   hal::GpuContextOptions options;
   options.platform = hal::GpuPlatform::Gbm;
   options.drm_node = "/nonexistent/dri/card7";
-  const hal::GpuContext::Created created = hal::GpuContext::create(options);
-  ASSERT_FALSE(created.context);
-  EXPECT_NE(created.error.find("gbm"), std::string::npos) << created.error;
-  EXPECT_NE(created.error.find("/nonexistent/dri/card7"), std::string::npos) << created.error;
+  const Result<std::unique_ptr<hal::GpuContext>> created = hal::GpuContext::create(options);
+  ASSERT_FALSE(created);
+  EXPECT_NE(created.error().find("gbm"), std::string::npos) << created.error();
+  EXPECT_NE(created.error().find("/nonexistent/dri/card7"), std::string::npos) << created.error();
 }
 
 TEST(GpuContext, PlatformNames) {
@@ -46,12 +46,12 @@ TEST(GpuContext, EachPlatformEitherWorksOrSaysWhy) {
   for (auto platform : {hal::GpuPlatform::Device, hal::GpuPlatform::Surfaceless}) {
     hal::GpuContextOptions options;
     options.platform = platform;
-    const hal::GpuContext::Created created = hal::GpuContext::create(options);
-    if (created.context) {
-      EXPECT_EQ(created.context->info().platform, platform);
-      EXPECT_GE(created.context->info().gles_major, 3);
+    const Result<std::unique_ptr<hal::GpuContext>> created = hal::GpuContext::create(options);
+    if (created) {
+      EXPECT_EQ((*created)->info().platform, platform);
+      EXPECT_GE((*created)->info().gles_major, 3);
     } else {
-      EXPECT_NE(created.error.find(std::string(hal::gpuPlatformName(platform))), std::string::npos) << created.error;
+      EXPECT_NE(created.error().find(std::string(hal::gpuPlatformName(platform))), std::string::npos) << created.error();
     }
   }
   // The process's own context is unaffected by the others coming and going.

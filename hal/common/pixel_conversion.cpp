@@ -1,4 +1,4 @@
-#include "camera/v4l2/pixel_conversion.h"
+#include "common/pixel_conversion.h"
 
 #include <algorithm>
 #include <cctype>
@@ -169,49 +169,39 @@ size_t imageBytes(PixelFormat format, int width, int height, int stride) {
   return format == PixelFormat::NV12 ? luma + size_t(stride) * ((height + 1) / 2) : luma;
 }
 
-bool convertToMat(PixelFormat format, const uint8_t* data, size_t size, int width, int height, int stride,
-                  cv::Mat& out, std::string& error) {
-  if (width <= 0 || height <= 0) {
-    error = "image size " + std::to_string(width) + "x" + std::to_string(height);
-    return false;
-  }
+Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, int width, int height, int stride,
+                          cv::Mat& out) {
+  if (width <= 0 || height <= 0) return Failure{"image size " + std::to_string(width) + "x" + std::to_string(height)};
   if (format == PixelFormat::MJPEG) {
     if (size < 4 || data[0] != 0xff || data[1] != 0xd8) {
-      error = "MJPEG buffer of " + std::to_string(size) + " bytes holds no JPEG image";
-      return false;
+      return Failure{"MJPEG buffer of " + std::to_string(size) + " bytes holds no JPEG image"};
     }
     try {
       // imdecode wants a Mat; the wrapper owns nothing.
       const cv::Mat encoded(1, int(size), CV_8UC1, const_cast<uint8_t*>(data));
       cv::imdecode(encoded, cv::IMREAD_COLOR, &out);
     } catch (const cv::Exception& e) {
-      error = std::string("MJPEG decode failed: ") + e.what();
-      return false;
+      return Failure{std::string("MJPEG decode failed: ") + e.what()};
     }
     if (out.empty() || out.cols != width || out.rows != height) {
-      error = "MJPEG frame did not decode to " + std::to_string(width) + "x" + std::to_string(height);
-      return false;
+      return Failure{"MJPEG frame did not decode to " + std::to_string(width) + "x" + std::to_string(height)};
     }
-    return true;
+    return {};
   }
   if (stride < minimalStride(format, width)) {
-    error = std::string(toString(format)) + " stride " + std::to_string(stride) + " is shorter than a line";
-    return false;
+    return Failure{std::string(toString(format)) + " stride " + std::to_string(stride) + " is shorter than a line"};
   }
   if ((format == PixelFormat::YUYV || format == PixelFormat::UYVY || format == PixelFormat::NV12) && (width % 2)) {
-    error = std::string(toString(format)) + " needs an even width, got " + std::to_string(width);
-    return false;
+    return Failure{std::string(toString(format)) + " needs an even width, got " + std::to_string(width)};
   }
   if (format == PixelFormat::NV12 && (height % 2)) {
-    error = "NV12 needs an even height, got " + std::to_string(height);
-    return false;
+    return Failure{"NV12 needs an even height, got " + std::to_string(height)};
   }
   // The last line need not be padded to the stride.
   const size_t needed = imageBytes(format, width, height, stride) - (stride - minimalStride(format, width));
   if (size < needed) {
-    error = std::string(toString(format)) + " buffer of " + std::to_string(size) + " bytes, " +
-            std::to_string(needed) + " needed for " + std::to_string(width) + "x" + std::to_string(height);
-    return false;
+    return Failure{std::string(toString(format)) + " buffer of " + std::to_string(size) + " bytes, " +
+                   std::to_string(needed) + " needed for " + std::to_string(width) + "x" + std::to_string(height)};
   }
   uint8_t* p = const_cast<uint8_t*>(data);  // read only: the wrappers below are sources
   switch (format) {
@@ -225,23 +215,19 @@ bool convertToMat(PixelFormat format, const uint8_t* data, size_t size, int widt
     case PixelFormat::BGR24: cv::Mat(height, width, CV_8UC3, p, stride).copyTo(out); break;
     case PixelFormat::MJPEG: break;
   }
-  return true;
+  return {};
 }
 
-bool convertFromMat(const cv::Mat& image, PixelFormat format, std::vector<uint8_t>& out, std::string& error) {
+Result<void> convertFromMat(const cv::Mat& image, PixelFormat format, std::vector<uint8_t>& out) {
   if (image.empty() || image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3)) {
-    error = "output frames must be 8-bit grey or BGR";
-    return false;
+    return Failure{"output frames must be 8-bit grey or BGR"};
   }
-  if (format == PixelFormat::MJPEG) {
-    error = "MJPEG is not an output format";
-    return false;
-  }
+  if (format == PixelFormat::MJPEG) return Failure{"MJPEG is not an output format"};
   const int w = image.cols, h = image.rows;
   if ((format == PixelFormat::YUYV || format == PixelFormat::UYVY || format == PixelFormat::NV12) &&
       (w % 2 || (format == PixelFormat::NV12 && h % 2))) {
-    error = std::string(toString(format)) + " needs even dimensions, got " + std::to_string(w) + "x" + std::to_string(h);
-    return false;
+    return Failure{std::string(toString(format)) + " needs even dimensions, got " + std::to_string(w) + "x" +
+                   std::to_string(h)};
   }
   out.resize(imageBytes(format, w, h, minimalStride(format, w)));
   uint8_t* o = out.data();
@@ -271,7 +257,7 @@ bool convertFromMat(const cv::Mat& image, PixelFormat format, std::vector<uint8_
     }
     case PixelFormat::MJPEG: break;
   }
-  return true;
+  return {};
 }
 
 }  // namespace diminish::hal

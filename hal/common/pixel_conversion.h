@@ -12,6 +12,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/result.h"
+
 namespace diminish::hal {
 
 enum class PixelFormat { YUYV, UYVY, NV12, GREY, RGB24, BGR24, MJPEG };
@@ -35,13 +37,13 @@ size_t imageBytes(PixelFormat format, int width, int height, int stride);
 // Converts one image of `format` (width x height, `stride` bytes per line of the first plane;
 // NV12's chroma plane follows the luma plane at stride * height) into `out`: CV_8UC3 BGR, or
 // CV_8UC1 for GREY. `out`'s buffer is reused when it has the right size and type. YUV is read as
-// BT.601 limited range, as OpenCV and the common USB cameras do. False with `error` on a short or
-// undecodable buffer.
-bool convertToMat(PixelFormat format, const uint8_t* data, size_t size, int width, int height, int stride,
-                  cv::Mat& out, std::string& error);
+// BT.601 limited range, as OpenCV and the common USB cameras do. A failure on a short or
+// undecodable buffer. Runs per frame: nothing is allocated on success beyond `out`.
+Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, int width, int height, int stride,
+                          cv::Mat& out);
 
 // The inverse, for outputs: a CV_8UC3 BGR or CV_8UC1 image into packed `format` bytes (minimal
 // stride) in `out`, whose capacity is reused. MJPEG is not an output format here.
-bool convertFromMat(const cv::Mat& image, PixelFormat format, std::vector<uint8_t>& out, std::string& error);
+Result<void> convertFromMat(const cv::Mat& image, PixelFormat format, std::vector<uint8_t>& out);
 
 }  // namespace diminish::hal
