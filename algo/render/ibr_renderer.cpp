@@ -12,7 +12,9 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "render/gl_objects.h"
 #include "render/ibr_shaders.h"
+#include "render/keyframe_layer_cache.h"
 
 namespace diminish {
 
@@ -148,6 +150,15 @@ struct IbrRenderer::Impl {
   } pending[2];
   int64_t frame_count = 0;
 
+  // Settings, results and the keyframe cache (last: destroyed first, its loader stopping before
+  // the rest goes).
+  gl::Capabilities caps;
+  RenderSettings settings;
+  RenderStats stats;
+  FanCameraTable table;
+  std::unique_ptr<FanCameraSelector> selector;
+  std::unique_ptr<KeyframeLayerCache> cache;
+
   ProgramEntry& program(const ibr_shaders::Variant& v) {
     const uint64_t key = static_cast<uint64_t>(v.kind) | uint64_t(v.k) << 4 | uint64_t(v.visibility) << 8 |
                          uint64_t(v.packed_depth) << 9 | uint64_t(v.resolve_depth) << 10 | uint64_t(v.direct) << 11 |
@@ -170,13 +181,13 @@ struct IbrRenderer::Impl {
 };
 
 IbrRenderer::IbrRenderer() : impl_(std::make_unique<Impl>()) {
-  caps_ = gl::Capabilities::query();
+  impl_->caps = gl::Capabilities::query();
   impl_->empty_vao = gl::newVertexArray();
-  setSettings(settings_);
+  setSettings(impl_->settings);
 }
 
 IbrRenderer::~IbrRenderer() {
-  cache_.reset();  // stops the loader before the GL objects go
+  impl_->cache.reset();  // stops the loader before the GL objects go
 }
 
 const TexturedModel* IbrRenderer::model() const { return impl_->model; }
@@ -184,6 +195,7 @@ const TexturedModel* IbrRenderer::model() const { return impl_->model; }
 bool IbrRenderer::usesFloatTargets() const { return impl_->float_depth; }
 
 void IbrRenderer::setSettings(const RenderSettings& s) {
+  Impl& m = *impl_;
   const auto bad = [](const std::string& what) { throw std::invalid_argument("render settings: " + what); };
   if (s.k < 1 || s.k > kMaxBlendCameras) bad("k must be 1.." + std::to_string(kMaxBlendCameras));
   if (!(s.weights.alpha >= 0 && s.weights.beta >= 0 && s.weights.gamma >= 0)) bad("alpha, beta and gamma must be >= 0");
@@ -194,41 +206,40 @@ void IbrRenderer::setSettings(const RenderSettings& s) {
   if (!std::isfinite(s.weights.alpha) || !std::isfinite(s.weights.beta) || !std::isfinite(s.weights.gamma) ||
       !std::isfinite(s.weights.v_min))
     bad("blend weight parameters must be finite");
-  const bool texture_change = !cache_ || s.texture_budget_bytes != settings_.texture_budget_bytes ||
-                              s.texture_downscale != settings_.texture_downscale || s.visibility != settings_.visibility ||
-                              s.nearest_texels != settings_.nearest_texels ||
-                              s.visibility_downscale != settings_.visibility_downscale ||
-                              s.visibility_tolerance != settings_.visibility_tolerance;
-  const bool target_change = s.allow_float_targets != settings_.allow_float_targets || s.readback_pbo != settings_.readback_pbo;
-  settings_ = s;
-  impl_->float_depth = s.allow_float_targets && caps_.colour_buffer_float;
-  impl_->half_accumulation = s.allow_float_targets && caps_.blendableHalfFloat();
+  const bool texture_change = !m.cache || s.texture_budget_bytes != m.settings.texture_budget_bytes ||
+                              s.texture_downscale != m.settings.texture_downscale || s.visibility != m.settings.visibility ||
+                              s.nearest_texels != m.settings.nearest_texels ||
+                              s.visibility_downscale != m.settings.visibility_downscale ||
+                              s.visibility_tolerance != m.settings.visibility_tolerance;
+  const bool target_change = s.allow_float_targets != m.settings.allow_float_targets || s.readback_pbo != m.settings.readback_pbo;
+  m.settings = s;
+  m.float_depth = s.allow_float_targets && m.caps.colour_buffer_float;
+  m.half_accumulation = s.allow_float_targets && m.caps.blendableHalfFloat();
   if (target_change) {
-    impl_->view_width = 0;  // rebuilt at the next render
-    impl_->visibility_width = 0;
-    impl_->pending[0].frame = impl_->pending[1].frame = -1;
+    m.view_width = 0;  // rebuilt at the next render
+    m.visibility_width = 0;
+    m.pending[0].frame = m.pending[1].frame = -1;
   }
-  if (impl_->model && (texture_change || target_change)) {
-    cache_.reset();
-    selector_->clearOcclusion();
+  if (m.model && (texture_change || target_change)) {
+    m.cache.reset();
+    m.selector->clearOcclusion();
     LayerCacheConfig config;
     config.budget_bytes = s.texture_budget_bytes;
     config.downscale = s.texture_downscale;
     config.depth_layers = s.visibility;
     config.depth_downscale = s.visibility_downscale;
     config.nearest = s.nearest_texels;
-    cache_ = std::make_unique<KeyframeLayerCache>(impl_->keyframe_pinhole, impl_->images, config, caps_.max_array_layers);
+    m.cache = std::make_unique<KeyframeLayerCache>(m.keyframe_pinhole, m.images, config, m.caps.max_array_layers);
     // Camera table: 3 texels per layer.
-    Impl& m = *impl_;
     m.cameras = gl::newTexture();
     glBindTexture(GL_TEXTURE_2D, m.cameras.get());
-    const int rows = (cache_->capacity() + ibr_shaders::kCamerasPerRow - 1) / ibr_shaders::kCamerasPerRow;
+    const int rows = (m.cache->capacity() + ibr_shaders::kCamerasPerRow - 1) / ibr_shaders::kCamerasPerRow;
     glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA32F, 3 * ibr_shaders::kCamerasPerRow, rows);
     glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
     glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
     if (s.visibility) {
-      m.visibility_width = cache_->depthWidth();
-      m.visibility_height = cache_->depthHeight();
+      m.visibility_width = m.cache->depthWidth();
+      m.visibility_height = m.cache->depthHeight();
       m.visibility_scratch = gl::newTexture();
       glBindTexture(GL_TEXTURE_2D, m.visibility_scratch.get());
       glTexStorage2D(GL_TEXTURE_2D, 1, m.float_depth ? GL_R32F : GL_RGBA8, m.visibility_width, m.visibility_height);
@@ -279,7 +290,7 @@ void IbrRenderer::setModel(const TexturedModel& model, std::shared_ptr<KeyframeI
   auto selector = std::make_unique<FanCameraSelector>(model.vertices, *fans, cameras);
 
   Impl& m = *impl_;
-  cache_.reset();
+  m.cache.reset();
   m.model = &model;
   m.own_fans = std::move(built);
   if (model.fans.empty()) fans = &m.own_fans;
@@ -288,7 +299,7 @@ void IbrRenderer::setModel(const TexturedModel& model, std::shared_ptr<KeyframeI
   m.keyframe_projection = std::move(projection);
   m.keyframe_pose = std::move(poses);
   m.vertices = model.vertices;
-  selector_ = std::move(selector);
+  m.selector = std::move(selector);
 
   Eigen::Vector3f lo = model.vertices[0], hi = model.vertices[0];
   for (const auto& v : model.vertices) lo = lo.cwiseMin(v), hi = hi.cwiseMax(v);
@@ -388,8 +399,8 @@ void IbrRenderer::setModel(const TexturedModel& model, std::shared_ptr<KeyframeI
   gl::check("uploading the model geometry");
   setColourRatios(model.colour_ratios);
 
-  const RenderSettings keep = settings_;
-  cache_.reset();
+  const RenderSettings keep = m.settings;
+  m.cache.reset();
   setSettings(keep);  // builds the keyframe cache for this model
 }
 
@@ -765,32 +776,32 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
   using ibr_shaders::Kind;
   Impl& m = *impl_;
   if (!m.model) throw std::logic_error("IbrRenderer::render before setModel");
-  checkView(view, settings_.readback_downscale);
-  const RenderSettings& s = settings_;
-  stats_ = {};
+  checkView(view, m.settings.readback_downscale);
+  const RenderSettings& s = m.settings;
+  m.stats = {};
 
   // Stream: keyframe layers the loader has ready (bounded; never waits).
   auto t = Clock::now();
-  const std::vector<int>& uploaded = cache_->upload(s.max_uploads_per_frame);
-  stats_.uploads = static_cast<int>(uploaded.size());
-  placeNewKeyframes(m, *cache_, *selector_, s, uploaded);
-  stats_.stream_ms = msSince(t);
+  const std::vector<int>& uploaded = m.cache->upload(s.max_uploads_per_frame);
+  m.stats.uploads = static_cast<int>(uploaded.size());
+  placeNewKeyframes(m, *m.cache, *m.selector, s, uploaded);
+  m.stats.stream_ms = msSince(t);
 
   // Weights: top-k cameras per fan among the resident ones; ask for the rest.
   t = Clock::now();
-  SelectionConfig config{s.k, s.weights, s.exhaustive_weights, std::max(8, selector_->fanCount() / 8)};
-  selector_->select(pose, view, config, &cache_->residentMask(), table_);
-  cache_->request(selector_->wanted());
-  stats_.selection = selector_->stats();
-  stats_.weights_ms = msSince(t);
+  SelectionConfig config{s.k, s.weights, s.exhaustive_weights, std::max(8, m.selector->fanCount() / 8)};
+  m.selector->select(pose, view, config, &m.cache->residentMask(), m.table);
+  m.cache->request(m.selector->wanted());
+  m.stats.selection = m.selector->stats();
+  m.stats.weights_ms = msSince(t);
 
   // The k x N lookup table: (layer, weight) per entry.
   t = Clock::now();
-  const size_t entries = static_cast<size_t>(table_.fans) * table_.k;
+  const size_t entries = static_cast<size_t>(m.table.fans) * m.table.k;
   for (size_t i = 0; i < entries; ++i) {
-    const int32_t camera = table_.camera[i];
-    m.lut_data[2 * i] = camera >= 0 ? static_cast<float>(cache_->layerOf(camera)) : -1.0f;
-    m.lut_data[2 * i + 1] = camera >= 0 ? table_.weight[i] : 0.0f;
+    const int32_t camera = m.table.camera[i];
+    m.lut_data[2 * i] = camera >= 0 ? static_cast<float>(m.cache->layerOf(camera)) : -1.0f;
+    m.lut_data[2 * i + 1] = camera >= 0 ? m.table.weight[i] : 0.0f;
   }
   const int rows = static_cast<int>((entries + ibr_shaders::kLutWidth - 1) / ibr_shaders::kLutWidth);
   glBindTexture(GL_TEXTURE_2D, m.lut.get());
@@ -798,10 +809,10 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
   glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, ibr_shaders::kLutWidth, rows, GL_RG, GL_FLOAT, m.lut_data.data());
   glBindTexture(GL_TEXTURE_2D, 0);
   const bool fans = s.blend == BlendMode::Fans;
-  const int most_distinct = ibr_shaders::singlePassDistinct(s.k, caps_.max_varying_vectors);
+  const int most_distinct = ibr_shaders::singlePassDistinct(s.k, m.caps.max_varying_vectors);
   if (!fans) groupTrianglesByCameraCount(m, s.k, most_distinct);
   if (s.finish_stages) glFinish();
-  stats_.lut_ms = msSince(t);
+  m.stats.lut_ms = msSince(t);
 
   // Draw: depth pre-pass, colour, resolve when needed.
   t = Clock::now();
@@ -826,8 +837,8 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
   const std::pair<GLenum, GLuint> textures[] = {{GL_TEXTURE_2D, m.lut.get()},
                                                 {GL_TEXTURE_2D, m.cameras.get()},
                                                 {GL_TEXTURE_2D, m.ratios.get()},
-                                                {GL_TEXTURE_2D_ARRAY, cache_->colourArray()},
-                                                {GL_TEXTURE_2D_ARRAY, cache_->depthArray()}};
+                                                {GL_TEXTURE_2D_ARRAY, m.cache->colourArray()},
+                                                {GL_TEXTURE_2D_ARRAY, m.cache->depthArray()}};
   for (int unit = 0; unit < 5; ++unit) {
     glActiveTexture(GL_TEXTURE0 + unit);
     glBindTexture(textures[unit].first, textures[unit].second);
@@ -858,12 +869,12 @@ void IbrRenderer::render(const WorldToCamera& pose, const CameraIntrinsics& view
   if (!direct) resolvePass(m);
   if (s.finish_stages) glFinish();
   gl::check("drawing the IBR image");
-  stats_.draw_ms = msSince(t);
+  m.stats.draw_ms = msSince(t);
 
   t = Clock::now();
   readBack(m, s.readback_pbo, pose, view, out);
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
-  stats_.readback_ms = msSince(t);
+  m.stats.readback_ms = msSince(t);
   ++m.frame_count;
 }
 
@@ -871,10 +882,10 @@ void IbrRenderer::renderFlat(const WorldToCamera& pose, const CameraIntrinsics& 
   using ibr_shaders::Kind;
   Impl& m = *impl_;
   if (!m.model) throw std::logic_error("IbrRenderer::renderFlat before setModel");
-  checkView(view, settings_.readback_downscale);
-  stats_ = {};
+  checkView(view, m.settings.readback_downscale);
+  m.stats = {};
   auto t = Clock::now();
-  ensureViewTargets(m, view.width, view.height, settings_.readback_downscale, settings_.readback_pbo);
+  ensureViewTargets(m, view.width, view.height, m.settings.readback_downscale, m.settings.readback_pbo);
   const Rows3x4 q = textureProjection(pose, view);
   const auto [near, far] = depthRange(pose, m.sphere_centre, m.sphere_radius, 0);
   const Mat4 clip = clipMatrix(q, near, far);
@@ -892,20 +903,20 @@ void IbrRenderer::renderFlat(const WorldToCamera& pose, const CameraIntrinsics& 
   glBindVertexArray(0);
   glDisable(GL_DEPTH_TEST);
   if (!direct) resolvePass(m);
-  if (settings_.finish_stages) glFinish();
+  if (m.settings.finish_stages) glFinish();
   gl::check("drawing the flat floor");
-  stats_.draw_ms = msSince(t);
+  m.stats.draw_ms = msSince(t);
   t = Clock::now();
-  readBack(m, settings_.readback_pbo, pose, view, out);
+  readBack(m, m.settings.readback_pbo, pose, view, out);
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
-  stats_.readback_ms = msSince(t);
+  m.stats.readback_ms = msSince(t);
   ++m.frame_count;
 }
 
 void IbrRenderer::flush(IbrFrame& out) {
   Impl& m = *impl_;
   out.frame = -1;
-  if (!settings_.readback_pbo) return;
+  if (!m.settings.readback_pbo) return;
   const int last = static_cast<int>((m.frame_count + 1) % 2);  // the slot render() filled last
   if (m.pending[last].frame < 0) return;
   collectPbo(m, last, out);
@@ -916,30 +927,38 @@ void IbrRenderer::flush(IbrFrame& out) {
 void IbrRenderer::prefetch(const WorldToCamera& pose, const CameraIntrinsics& view) {
   Impl& m = *impl_;
   if (!m.model) throw std::logic_error("IbrRenderer::prefetch before setModel");
-  checkView(view, settings_.readback_downscale);
-  const SelectionConfig config{settings_.k, settings_.weights, settings_.exhaustive_weights, 0};  // no search budget: exact
+  checkView(view, m.settings.readback_downscale);
+  const SelectionConfig config{m.settings.k, m.settings.weights, m.settings.exhaustive_weights, 0};  // no search budget: exact
   int idle_rounds = 0;
   while (true) {
-    selector_->select(pose, view, config, &cache_->residentMask(), table_);
-    cache_->request(selector_->wanted());
-    cache_->waitForLoader();
-    const std::vector<int>& uploaded = cache_->upload(INT_MAX);
-    placeNewKeyframes(m, *cache_, *selector_, settings_, uploaded);
+    m.selector->select(pose, view, config, &m.cache->residentMask(), m.table);
+    m.cache->request(m.selector->wanted());
+    m.cache->waitForLoader();
+    const std::vector<int>& uploaded = m.cache->upload(INT_MAX);
+    placeNewKeyframes(m, *m.cache, *m.selector, m.settings, uploaded);
     if (!uploaded.empty()) {
       idle_rounds = 0;
       continue;  // the selection may now differ (new cameras, new occlusion masks)
     }
     // Nothing new: done when nothing needed is missing, or when it cannot be had.
-    if (selector_->stats().needed_missing == 0 || ++idle_rounds >= 2) break;
+    if (m.selector->stats().needed_missing == 0 || ++idle_rounds >= 2) break;
   }
 }
+
+const RenderSettings& IbrRenderer::settings() const { return impl_->settings; }
+const RenderStats& IbrRenderer::stats() const { return impl_->stats; }
+const FanCameraTable& IbrRenderer::lastTable() const { return impl_->table; }
+const FanCameraSelector* IbrRenderer::selector() const { return impl_->selector.get(); }
+const KeyframeLayerCache* IbrRenderer::cache() const { return impl_->cache.get(); }
+int IbrRenderer::textureLayers() const { return impl_->cache ? impl_->cache->capacity() : 0; }
+size_t IbrRenderer::textureBytes() const { return impl_->cache ? impl_->cache->bytesAllocated() : 0; }
 
 size_t IbrRenderer::framebufferBytes() const {
   const Impl& m = *impl_;
   const size_t full = static_cast<size_t>(m.view_width) * m.view_height;
   const size_t out = full / (static_cast<size_t>(m.factor) * m.factor);
   return full * (4 /*linear depth*/ + (m.half_accumulation ? 8 : 4) + 4 /*z-buffer*/) + out * (4 + (m.factor > 1 ? 4 : 0)) +
-         (settings_.readback_pbo ? 2 * out * 8 : 0);
+         (m.settings.readback_pbo ? 2 * out * 8 : 0);
 }
 
 RenderedView renderModelAtPose(IbrRenderer& renderer, const WorldToCamera& pose, const CameraIntrinsics& view,

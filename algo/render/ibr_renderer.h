@@ -2,7 +2,8 @@
 // texture mapping of the T-3DM's keyframes onto its triangle fans, blended with the weights of
 // equations (1)-(4), with a depth pre-pass for the occlusion check, and read back as colour and
 // linear depth for tracking and colour correction. It renders into its own framebuffers in the
-// caller's current context (hal/gpu makes one); it never creates a context itself.
+// caller's current context (hal/gpu makes one); it never creates a context itself. Its GL state
+// is all behind the pimpl: this header includes no GL header (tests/unit/check_gl_headers.cmake).
 #pragma once
 
 #include <cstdint>
@@ -17,8 +18,7 @@
 #include "model/textured_model.h"
 #include "render/blend_weights.h"
 #include "render/fan_camera_selector.h"
-#include "render/gl_objects.h"
-#include "render/keyframe_layer_cache.h"
+#include "render/keyframe_images.h"
 
 namespace diminish {
 
@@ -70,6 +70,8 @@ struct RenderStats {
   SelectionStats selection;
 };
 
+class KeyframeLayerCache;  // render/keyframe_layer_cache.h, private to algo/render
+
 class IbrRenderer {
  public:
   // Needs a current OpenGL ES 3 context; throws std::runtime_error when it has none.
@@ -83,7 +85,7 @@ class IbrRenderer {
   void setModel(const TexturedModel& model, std::shared_ptr<KeyframeImageSource> images = nullptr);
   // Throws std::invalid_argument naming the bad setting.
   void setSettings(const RenderSettings& settings);
-  const RenderSettings& settings() const { return settings_; }
+  const RenderSettings& settings() const;
   const TexturedModel* model() const;  // the last setModel(), or null
   // Per-vertex RGB colour ratios (section 5), multiplied into the colour with smooth shading.
   void setColourRatios(const std::vector<ColourRatio>& ratios);
@@ -101,11 +103,13 @@ class IbrRenderer {
   // read-back, with no textures or weights.
   void renderFlat(const WorldToCamera& pose, const CameraIntrinsics& view, IbrFrame& out);
 
-  const RenderStats& stats() const { return stats_; }
-  const FanCameraTable& lastTable() const { return table_; }
-  const FanCameraSelector* selector() const { return selector_.get(); }
-  const KeyframeLayerCache* cache() const { return cache_.get(); }
-  const gl::Capabilities& capabilities() const { return caps_; }
+  const RenderStats& stats() const;
+  const FanCameraTable& lastTable() const;
+  const FanCameraSelector* selector() const;
+  // For algo/render and its tests, which include the private cache header.
+  const KeyframeLayerCache* cache() const;
+  int textureLayers() const;      // keyframe layers the texture cache holds (0 before setModel)
+  size_t textureBytes() const;    // the texture cache's colour + depth layers together
   bool usesFloatTargets() const;
   size_t framebufferBytes() const;  // the renderer's own targets at the current view size
 
@@ -113,12 +117,6 @@ class IbrRenderer {
 
  private:
   std::unique_ptr<Impl> impl_;
-  gl::Capabilities caps_;
-  RenderSettings settings_;
-  RenderStats stats_;
-  FanCameraTable table_;
-  std::unique_ptr<FanCameraSelector> selector_;
-  std::unique_ptr<KeyframeLayerCache> cache_;
 };
 
 // Convenience for offline measurements (held-out views): renders the renderer's model (give it

@@ -3,6 +3,7 @@
 // accounts (llvmpipe and many board drivers report no memory use). A loader thread fetches,
 // undistorts, downscales and converts the images the current pose wants; the render thread
 // uploads a bounded number of the prepared ones per frame and never waits for one.
+// Private to algo/render (it holds GL objects): outside it, see render/keyframe_images.h.
 #pragma once
 
 #include <GLES3/gl3.h>
@@ -21,26 +22,9 @@
 #include "core/camera_intrinsics.h"
 #include "model/textured_model.h"
 #include "render/gl_objects.h"
+#include "render/keyframe_images.h"
 
 namespace diminish {
-
-// Where keyframe pixels come from. load() runs on the cache's loader thread.
-class KeyframeImageSource {
- public:
-  virtual ~KeyframeImageSource() = default;
-  // Sets `image` to keyframe `index` (8-bit grey or BGR). False, with `why`, when it cannot.
-  virtual bool load(size_t index, cv::Mat& image, std::string& why) = 0;
-};
-
-// The images a TexturedModel holds in memory (shared, not copied). The model must outlive it.
-class ModelKeyframeImages : public KeyframeImageSource {
- public:
-  explicit ModelKeyframeImages(const TexturedModel& model) : model_(model) {}
-  bool load(size_t index, cv::Mat& image, std::string& why) override;
-
- private:
-  const TexturedModel& model_;
-};
 
 struct LayerCacheConfig {
   size_t budget_bytes = size_t{256} << 20;  // colour + depth layers together

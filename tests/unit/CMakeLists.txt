@@ -22,6 +22,11 @@ add_dependencies(test_model model_kill_writer diminish)
 diminish_add_test(test_render SOURCES render/test_blend_weights.cpp LABELS unit)
 target_link_libraries(test_render PRIVATE diminish_render)
 add_subdirectory(render)
+# GL stays inside algo/render (its .cpp files and private headers), hal/gpu and hal/output/kms:
+# no other header includes GLES or EGL, no file outside algo/render includes its private headers.
+add_test(NAME check_gl_headers COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+  -P ${CMAKE_CURRENT_SOURCE_DIR}/check_gl_headers.cmake)
+set_tests_properties(check_gl_headers PROPERTIES LABELS unit)
 diminish_add_test(test_hal_replay SOURCES hal/test_replay.cpp hal/test_replay_cli.cpp LABELS unit)
 target_compile_definitions(test_hal_replay PRIVATE DIMINISH_DATASET_FIXTURES="${PROJECT_SOURCE_DIR}/tests/fixtures/datasets")
 add_dependencies(test_hal_replay diminish)

@@ -106,10 +106,10 @@ Row measure(IbrRenderer& renderer, const CameraIntrinsics& view, RenderSettings 
   row.total = percentiles(total);
   row.floor_total = percentiles(floor_total);
   row.uploads_per_frame = static_cast<double>(uploads) / frames;
-  row.texture_mib = renderer.cache()->bytesAllocated() / 1048576.0;
+  row.texture_mib = renderer.textureBytes() / 1048576.0;
   row.budget_mib = settings.texture_budget_bytes / 1048576.0;
   row.framebuffer_mib = renderer.framebufferBytes() / 1048576.0;
-  row.layers = renderer.cache()->capacity();
+  row.layers = renderer.textureLayers();
   return row;
 }
 

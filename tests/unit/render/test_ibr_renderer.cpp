@@ -14,6 +14,7 @@
 #include "gpu_test_support.h"
 #include "reference_renderer.h"
 #include "render/ibr_renderer.h"
+#include "render/keyframe_layer_cache.h"  // private to algo/render; its tests may look inside
 #include "render/synthetic_model.h"
 
 using namespace diminish;
