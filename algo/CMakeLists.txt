@@ -51,10 +51,13 @@ target_link_libraries(diminish_render PUBLIC diminish_algo PkgConfig::GLESV2 Thr
 # algo/eval/: what `diminish eval` scores the loop with (occluders, simulated lighting, metrics). ----
 add_library(diminish_eval STATIC
   eval/occluder.cpp
+  eval/box_placement.cpp
   eval/lighting.cpp
   eval/dr_metrics.cpp
 )
-target_link_libraries(diminish_eval PUBLIC diminish_algo opencv_photo)
+# box_placement.cpp stands the box on the scene's plane (diminish_roi) where the mesh covers it
+# (the CPU z-buffer of diminish_tracking).
+target_link_libraries(diminish_eval PUBLIC diminish_algo opencv_photo PRIVATE diminish_roi diminish_tracking)
 
 # Geometric registration (paper 4.1): tracking by synthesis against the IBR image and depth of
 # the previous pose, relocalization against the keyframes, and the CPU mesh z-buffer it needs.

@@ -1,7 +1,11 @@
 #include "diminish/diminish_pipeline.h"
 
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <stdexcept>
+#include <thread>
+#include <utility>
 
 #include <opencv2/imgproc.hpp>
 
@@ -46,11 +50,90 @@ RenderSettings checkedRender(RenderSettings render) {
   return render;
 }
 
+const TexturedModel& checkedModel(const std::shared_ptr<const TexturedModel>& model) {
+  if (!model) throw std::invalid_argument("diminish: no model");
+  return *model;
+}
+
 }  // namespace
 
-DiminishPipeline::DiminishPipeline(const TexturedModel& model, const CameraIntrinsics& camera,
+// Estimates the colour ratios of one frame on its own thread while the loop goes on. start()
+// copies the images in (the loop keeps its own buffers); finish() waits until it is idle. The
+// registration is the worker's between the two: never both threads on the same buffers.
+class DiminishPipeline::PhotometricWorker {
+ public:
+  PhotometricWorker(PhotometricRegistration& registration, const CameraIntrinsics& view)
+      : registration_(registration), view_(view) {
+    thread_ = std::thread([this] { loop(); });
+  }
+  ~PhotometricWorker() {
+    {
+      std::lock_guard lock(mutex_);
+      quit_ = true;
+    }
+    wake_.notify_one();
+    thread_.join();
+  }
+  PhotometricWorker(const PhotometricWorker&) = delete;
+  PhotometricWorker& operator=(const PhotometricWorker&) = delete;
+
+  // Only while idle (after finish()).
+  void start(const cv::Mat& live, const IbrFrame& ibr, const cv::Mat& mask, const WorldToCamera& pose) {
+    std::lock_guard lock(mutex_);
+    live.copyTo(live_);
+    ibr.colour.copyTo(ibr_);
+    ibr.depth.copyTo(depth_);
+    mask.copyTo(mask_);
+    pose_ = pose;
+    pending_ = true;
+    wake_.notify_one();
+  }
+  // Waits until idle; true when an update finished since the last call.
+  bool finish() {
+    std::unique_lock lock(mutex_);
+    done_.wait(lock, [this] { return !pending_ && !busy_; });
+    return std::exchange(ratios_new_, false);
+  }
+  double lastUpdateMs() {
+    std::lock_guard lock(mutex_);
+    return update_ms_;
+  }
+
+ private:
+  void loop() {
+    std::unique_lock lock(mutex_);
+    while (true) {
+      wake_.wait(lock, [this] { return pending_ || quit_; });
+      if (quit_) return;
+      pending_ = false;
+      busy_ = true;
+      lock.unlock();
+      const Clock::time_point begin = Clock::now();
+      registration_.update(live_, ibr_, depth_, mask_, pose_, view_);
+      const double ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+      lock.lock();
+      update_ms_ = ms;
+      busy_ = false;
+      ratios_new_ = true;
+      done_.notify_all();
+    }
+  }
+
+  PhotometricRegistration& registration_;
+  const CameraIntrinsics view_;
+  // Its inputs (copies: the loop goes on with its own buffers).
+  cv::Mat live_, ibr_, depth_, mask_;
+  WorldToCamera pose_;
+  std::mutex mutex_;
+  std::condition_variable wake_, done_;
+  double update_ms_ = 0;
+  bool pending_ = false, busy_ = false, quit_ = false, ratios_new_ = false;
+  std::thread thread_;
+};
+
+DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, const CameraIntrinsics& camera,
                                    const DiminishOptions& options, const RenderSettings& render)
-    : model_(model),
+    : model_(std::move(model)),
       options_(options),
       camera_(checkedCamera(camera)),
       view_(camera_.withoutDistortion()),
@@ -58,14 +141,15 @@ DiminishPipeline::DiminishPipeline(const TexturedModel& model, const CameraIntri
       tracker_(options.tracking),
       relocalizer_(options.tracking),
       photometric_(options.photometric) {
-  if (model.keyframes.empty() || model.triangles.empty())
+  const TexturedModel& m = checkedModel(model_);
+  if (m.keyframes.empty() || m.triangles.empty())
     throw std::invalid_argument("diminish: the model has no keyframes or no mesh");
-  renderer_.setModel(model_);
+  renderer_.setModel(m);
   renderer_.setSettings(checkedRender(render));
-  relocalizer_.build(model_);
-  photometric_.setModel(model_);
+  relocalizer_.build(m);
+  photometric_.setModel(m);
   compositor_.setBlurRadius(options.blur_radius);
-  up_ = model_.scene_up ? model_.scene_up : estimateSceneUp(model_);
+  up_ = m.scene_up ? m.scene_up : estimateSceneUp(m);
   int f = options.tracking_downscale;
   if (f == 0) {
     f = 1;
@@ -84,64 +168,23 @@ DiminishPipeline::DiminishPipeline(const TexturedModel& model, const CameraIntri
   options_.render_downscale = r;
   if (view_.width % r || view_.height % r) throw std::invalid_argument("diminish: the image size must be divisible by render_downscale");
   render_view_ = r == 1 ? view_ : view_.resized(view_.width / r, view_.height / r);
-  if (options.background_photometric) photo_thread_ = std::thread([this] { photometricLoop(); });
+  if (options.background_photometric) worker_ = std::make_unique<PhotometricWorker>(photometric_, view_);
 }
 
-DiminishPipeline::~DiminishPipeline() {
-  if (photo_thread_.joinable()) {
-    {
-      std::lock_guard lock(photo_mutex_);
-      photo_quit_ = true;
-    }
-    photo_wake_.notify_one();
-    photo_thread_.join();
-  }
-}
-
-void DiminishPipeline::photometricLoop() {
-  std::unique_lock lock(photo_mutex_);
-  while (true) {
-    photo_wake_.wait(lock, [this] { return photo_pending_ || photo_quit_; });
-    if (photo_quit_) return;
-    photo_pending_ = false;
-    photo_busy_ = true;
-    lock.unlock();
-    const Clock::time_point begin = Clock::now();
-    photometric_.update(photo_live_, photo_ibr_, photo_depth_, photo_mask_, photo_pose_, view_);
-    const double ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
-    lock.lock();
-    photo_update_ms_ = ms;
-    photo_busy_ = false;
-    photo_ratios_new_ = true;
-    photo_done_.notify_all();
-  }
-}
+DiminishPipeline::~DiminishPipeline() = default;  // worker_, declared last, stops first
 
 void DiminishPipeline::startPhotometric() {
-  if (!photo_thread_.joinable()) {
+  if (!worker_) {
     photometric_.update(live_bgr_, ibr_.colour, ibr_.depth, compositor_.mask(), pose_, view_);
     renderer_.setColourRatios(photometric_.ratios());
     return;
   }
-  std::lock_guard lock(photo_mutex_);
   // The worker is idle here (finishPhotometric ran before this frame's render).
-  live_bgr_.copyTo(photo_live_);
-  ibr_.colour.copyTo(photo_ibr_);
-  ibr_.depth.copyTo(photo_depth_);
-  compositor_.mask().copyTo(photo_mask_);
-  photo_pose_ = pose_;
-  photo_pending_ = true;
-  photo_wake_.notify_one();
+  worker_->start(live_bgr_, ibr_, compositor_.mask(), pose_);
 }
 
 void DiminishPipeline::finishPhotometric() {
-  if (!photo_thread_.joinable()) return;
-  std::unique_lock lock(photo_mutex_);
-  photo_done_.wait(lock, [this] { return !photo_pending_ && !photo_busy_; });
-  if (photo_ratios_new_) {
-    renderer_.setColourRatios(photometric_.ratios());
-    photo_ratios_new_ = false;
-  }
+  if (worker_ && worker_->finish()) renderer_.setColourRatios(photometric_.ratios());
 }
 
 void DiminishPipeline::setRois(std::vector<CylinderRoi> rois) {
@@ -309,10 +352,7 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
 
   if (options_.photometric_registration && state_ == DiminishState::Tracking) startPhotometric();
   result.times.photometric = msSince(mark);  // in the background: handing the images over
-  if (photo_thread_.joinable()) {
-    std::lock_guard lock(photo_mutex_);
-    result.times.photometric_background = photo_update_ms_;
-  }
+  if (worker_) result.times.photometric_background = worker_->lastUpdateMs();
   result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
   result.state = state_;
   result.state_changed = state_ != before;

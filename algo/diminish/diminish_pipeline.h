@@ -10,10 +10,8 @@
 // a pipeline and the GL context it renders with.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
-#include <mutex>
-#include <thread>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -89,10 +87,12 @@ struct DiminishFrameResult {
 class DiminishPipeline {
  public:
   ~DiminishPipeline();
-  // Needs the current GL context of the calling thread (the renderer draws in it). `model` must
-  // outlive the pipeline. `camera` is the live camera (with its distortion) and must be valid.
-  DiminishPipeline(const TexturedModel& model, const CameraIntrinsics& camera, const DiminishOptions& options,
-                   const RenderSettings& render);
+  // Needs the current GL context of the calling thread (the renderer draws in it). The pipeline
+  // keeps `model` (not null) alive. `camera` is the live camera (with its distortion) and must be valid.
+  DiminishPipeline(std::shared_ptr<const TexturedModel> model, const CameraIntrinsics& camera,
+                   const DiminishOptions& options, const RenderSettings& render);
+  DiminishPipeline(const DiminishPipeline&) = delete;
+  DiminishPipeline& operator=(const DiminishPipeline&) = delete;
 
   void setRois(std::vector<CylinderRoi> rois);
   const std::vector<CylinderRoi>& rois() const { return rois_; }
@@ -128,13 +128,13 @@ class DiminishPipeline {
  private:
   bool trackFrom(const IbrFrame& reference, TrackingResult& result);
   void renderAt(const WorldToCamera& pose);
-  // The photometric worker: start() hands it this frame's images, finish() waits for it and
-  // gives the renderer the new ratios. Never both threads on the same buffers.
+  // The photometric worker (background_photometric): start() hands it this frame's images,
+  // finish() waits for it and gives the renderer the new ratios; in line without a worker.
   void startPhotometric();
   void finishPhotometric();
-  void photometricLoop();
+  class PhotometricWorker;  // its thread and buffers, in the .cpp
 
-  const TexturedModel& model_;
+  std::shared_ptr<const TexturedModel> model_;
   DiminishOptions options_;
   CameraIntrinsics camera_, view_;
   ImageUndistorter undistorter_;
@@ -156,16 +156,9 @@ class DiminishPipeline {
   CameraIntrinsics track_view_, render_view_;
   IbrFrame ibr_small_;  // render_downscale > 1: what the renderer drew
 
-  // The photometric worker's inputs (copies: the loop goes on with its own buffers).
-  cv::Mat photo_live_, photo_ibr_, photo_depth_, photo_mask_;
-  WorldToCamera photo_pose_;
-  std::thread photo_thread_;
-  std::mutex photo_mutex_;
-  std::condition_variable photo_wake_, photo_done_;
-  double photo_update_ms_ = 0;
-  bool photo_pending_ = false, photo_busy_ = false, photo_quit_ = false, photo_ratios_new_ = false;
   int stale_run_ = 0, fresh_run_ = 0;
   bool enabled_ = true;
+  std::unique_ptr<PhotometricWorker> worker_;  // last: stopped before what it uses goes
 };
 
 }  // namespace diminish

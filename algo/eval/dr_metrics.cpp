@@ -142,4 +142,20 @@ void inpaintBaseline(const cv::Mat& frame, const cv::Mat& mask, InpaintMethod me
   }
 }
 
+double objectPsnr(const cv::Mat& render, const cv::Mat& coverage, const cv::Mat& photo, double object_grey) {
+  cv::Mat grey, object, diff;
+  cv::cvtColor(photo, grey, cv::COLOR_BGR2GRAY);
+  cv::threshold(grey, object, object_grey, 255, cv::THRESH_BINARY);
+  cv::morphologyEx(object, object, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+  object &= coverage;
+  const int n = cv::countNonZero(object);
+  if (n == 0) return 0;
+  cv::absdiff(render, photo, diff);
+  diff.convertTo(diff, CV_32F);
+  diff = diff.mul(diff);
+  diff.setTo(cv::Scalar::all(0), object == 0);
+  const cv::Scalar sum = cv::sum(diff);
+  return 10 * std::log10(255.0 * 255.0 / std::max((sum[0] + sum[1] + sum[2]) / (3.0 * n), 1e-10));
+}
+
 }  // namespace diminish::eval

@@ -43,4 +43,10 @@ enum class InpaintMethod { Telea, NavierStokes };
 // Throws std::invalid_argument on bad input.
 void inpaintBaseline(const cv::Mat& frame, const cv::Mat& mask, InpaintMethod method, cv::Mat& out, double radius = 5);
 
+// PSNR of `photo` against a render (`render` BGR, `coverage` CV_8U, 255 where it has colour; both
+// the photo's size) over the object pixels the render covers: grey above `object_grey` in the
+// photo (Middlebury's black cloth is 20-35), opened with a 5x5 ellipse so that bright specks do
+// not count. 10 log10(255^2 / max(MSE, 1e-10)), MSE over the three channels; 0 when no pixel counts.
+double objectPsnr(const cv::Mat& render, const cv::Mat& coverage, const cv::Mat& photo, double object_grey = 40);
+
 }  // namespace diminish::eval

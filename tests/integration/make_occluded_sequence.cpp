@@ -15,12 +15,14 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "camera/replay/open_replay_source.h"
 #include "diminish/roi.h"
+#include "eval/box_placement.h"
 #include "eval/occluder.h"
 #include "model/model_store.h"
 #include "option_mapping.h"
@@ -46,7 +48,7 @@ int main(int argc, char** argv) {
     const auto gpu = makeGpuContext(defaults.gpu);
     OpenOptions open;
     open.read_only = true;
-    const TexturedModel model = ModelStore::open(model_file, open).load();
+    const auto model = std::make_shared<const TexturedModel>(ModelStore::open(model_file, open).load());
 
     hal::ReplaySourceOptions options;
     options.intrinsics_file = intrinsics;
@@ -61,7 +63,7 @@ int main(int argc, char** argv) {
     auto source = openSource();
     const CameraIntrinsics camera = *source->info().intrinsics;
 
-    // The clean pass: poses, and where the box stands (cmd_run.cpp's boxAt).
+    // The clean pass: poses, and where the box stands (as cmd_run.cpp's boxAt).
     DiminishPipeline clean(model, camera, diminishOptionsFrom(defaults), renderSettingsFrom(defaults.render));
     std::map<int64_t, WorldToCamera> poses;
     std::optional<eval::BoxOccluder> box;
@@ -74,18 +76,9 @@ int main(int argc, char** argv) {
       if (box) continue;
       if (!clean.sceneUp()) throw std::runtime_error("the model has no up axis");
       const IbrFrame& ibr = clean.ibr();
-      const auto roi = placeRoiAtPixelSized({float(spec[0]), float(spec[1])}, spec[2] / 2, spec[3], ibr.depth, ibr.intrinsics,
-                                            ibr.pose, *clean.sceneUp());
-      if (!roi) throw std::runtime_error("no model surface under the box pixel");
-      box.emplace();
-      box->base_centre = roi->base_centre;
-      box->up = roi->axis;
-      Eigen::Vector3d right = ibr.pose.rotation.row(0).transpose();
-      right -= right.dot(box->up) * box->up;
-      box->forward = right.normalized();
-      box->width = 2 * roi->radius;
-      box->depth = 2 * roi->radius * 0.7;
-      box->height = roi->height;
+      box = eval::boxAtPixel({float(spec[0]), float(spec[1])}, spec[2], spec[3], ibr.depth, ibr.intrinsics, ibr.pose,
+                             *clean.sceneUp());
+      if (!box) throw std::runtime_error("no model surface under the box pixel");
     }
     if (!box) throw std::runtime_error("the clean pass never tracked the camera");
 

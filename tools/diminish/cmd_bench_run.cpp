@@ -13,6 +13,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -192,8 +193,8 @@ void runBench(const Options& o) {
       cv::resize(frames[i], up, size, 0, 0, cv::INTER_LINEAR);
       sequence.push_back(up);
     }
-    const TexturedModel model = resizedModel(captured, size);
-    DiminishPipeline pipeline(model, camera, diminishOptionsFrom(config), renderSettingsFrom(config.render));
+    DiminishPipeline pipeline(std::make_shared<const TexturedModel>(resizedModel(captured, size)), camera,
+                              diminishOptionsFrom(config), renderSettingsFrom(config.render));
     // An ROI on the table in the middle of the first frame, placed as a user's click would be.
     cv::Mat out;
     for (int warm = 0; warm < 3; ++warm) {

@@ -20,6 +20,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <optional>
 
 #include <nlohmann/json.hpp>
@@ -34,7 +35,7 @@
 #include "diminish/commands.h"
 #include "diminish/mesh_depth.h"
 #include "diminish/run_support.h"
-#include "diminish/scene_up.h"
+#include "eval/box_placement.h"
 #include "eval/dr_metrics.h"
 #include "eval/lighting.h"
 #include "eval/occluder.h"
@@ -164,7 +165,7 @@ std::vector<Eigen::Vector3d> readColmapPoints(const fs::path& file) {
 
 struct Prepared {
   std::string name;
-  TexturedModel model;
+  std::shared_ptr<const TexturedModel> model;  // shared with the pipelines
   CameraIntrinsics camera;
   std::vector<int64_t> held;                 // indices of the held-out frames
   std::vector<WorldToCamera> held_poses;     // reference poses in the model frame
@@ -172,134 +173,14 @@ struct Prepared {
   std::string model_note;
 };
 
-// The box stands on the scene point nearest the lower middle of the middle held-out frame that
-// stays in view with a margin in every held-out frame.
-// When the model has a dominant plane (a table, a road), the box stands on it, where no
-// vertex off the plane is near (so it hides textured surface, not another object).
+// Where the box stands (eval/box_placement.h): its choice logged, its failure named by sequence.
 eval::BoxOccluder placeBox(const std::vector<Eigen::Vector3d>& points, const Prepared& p, double width_fraction) {
-  const CameraIntrinsics view = p.camera.withoutDistortion();
-  const WorldToCamera& middle = p.held_poses[p.held_poses.size() / 2];
-  const Eigen::Vector2d target(0.5 * view.width, 0.55 * view.height);
-  Eigen::Vector3d camera_up = Eigen::Vector3d::Zero();
-  for (const WorldToCamera& pose : p.held_poses) camera_up -= pose.rotation.row(1).transpose();
-  camera_up.normalize();
-  std::string why;
-  std::optional<ScenePlane> plane = estimateScenePlane(p.model, SceneUpOptions{}, &why);
-  if (plane && plane->up.dot(camera_up) < std::cos(80 * M_PI / 180)) {
-    why = "its normal is " + std::to_string(std::acos(plane->up.dot(camera_up)) * 180 / M_PI) + " deg from the cameras' up";
-    plane.reset();
+  const auto note = [&](const std::string& text) { std::fprintf(stderr, "eval: %s: %s\n", p.name.c_str(), text.c_str()); };
+  try {
+    return eval::placeHeldOutBox(points, *p.model, p.camera.withoutDistortion(), p.held_poses, width_fraction, note);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(p.name + ": " + e.what());
   }
-  std::fprintf(stderr, "eval: %s: %s\n", p.name.c_str(),
-               plane ? ("the box stands on the dominant plane (" + std::to_string(int(100 * plane->fraction)) + "% of the vertices)").c_str()
-                     : ("no supporting plane (" + why + "): the box stands on a scene point, upright to the cameras").c_str());
-  const double reach = [&] {  // the box's width at the middle frame, about
-    std::vector<double> z;
-    for (const auto& v : p.model.vertices)
-      if (const double d = middle.apply(v.cast<double>()).z(); d > 0) z.push_back(d);
-    if (z.empty()) return 0.0;
-    std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
-    return width_fraction * view.width * z[z.size() / 2] / view.fx;
-  }();
-  const auto offPlaneNear = [&](const Eigen::Vector3d& x) {
-    for (const auto& v : p.model.vertices) {
-      const Eigen::Vector3d w = v.cast<double>();
-      if ((w - x).norm() < reach && std::abs(plane->up.dot(w) - plane->offset) > 3 * plane->tolerance) return true;
-    }
-    return false;
-  };
-  // Up: the dominant plane's normal, else the cameras' up.
-  const Eigen::Vector3d up = plane ? plane->up : camera_up;
-  const auto boxOn = [&](const Eigen::Vector3d& x) {
-    eval::BoxOccluder box;
-    box.up = up;
-    Eigen::Vector3d right = middle.rotation.row(0).transpose();
-    box.forward = (right - right.dot(up) * up).normalized();
-    const double z = middle.apply(x).z();
-    box.width = width_fraction * view.width * z / view.fx;
-    box.depth = 0.6 * box.width;
-    box.height = 1.2 * box.width;
-    box.base_centre = x;
-    return box;
-  };
-  // Candidates: boxes wholly in view, with a margin, in every held-out frame (so that no frame
-  // scores a clipped mask), nearest the target first.
-  const double margin = 0.03 * std::min(view.width, view.height);
-  const auto inView = [&](const eval::BoxOccluder& box) {
-    for (const WorldToCamera& pose : p.held_poses)
-      for (const Eigen::Vector3d& corner : box.corners()) {
-        const Eigen::Vector3d c = pose.apply(corner);
-        if (c.z() <= 0) return false;
-        const Eigen::Vector2d px = view.project(c);
-        if (px.x() < margin || px.y() < margin || px.x() > view.width - margin || px.y() > view.height - margin) return false;
-      }
-    return true;
-  };
-  std::vector<std::pair<double, Eigen::Vector3d>> candidates;
-  const auto onPlane = [&](const Eigen::Vector3d& x) { return plane && std::abs(plane->up.dot(x) - plane->offset) <= plane->tolerance; };
-  for (const Eigen::Vector3d& x : points) {
-    const Eigen::Vector3d c = middle.apply(x);
-    if (c.z() <= 0 || !inView(boxOn(x))) continue;
-    candidates.emplace_back((view.project(c) - target).norm(), x);
-  }
-  std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  // The model must cover what the box hides (else nothing could restore it): checked on the
-  // first, middle and last held-out frames.
-  std::vector<std::pair<const WorldToCamera*, cv::Mat>> depths;
-  for (size_t j : {size_t(0), p.held_poses.size() / 2, p.held_poses.size() - 1})
-    depths.emplace_back(&p.held_poses[j], renderMeshDepth(p.model, p.held_poses[j], view));
-  double best_coverage = 0;  // of any candidate, in its worst frame
-  const auto covered = [&](const eval::BoxOccluder& box) {
-    cv::Mat scratch, mask;
-    double worst = 1;
-    for (const auto& [pose, depth] : depths) {
-      scratch = cv::Mat::zeros(view.height, view.width, CV_8U);
-      eval::renderOccluder(box, *pose, view, scratch, mask);
-      const int inside = cv::countNonZero(mask);
-      const cv::Mat hole = (depth <= 0) & mask;
-      worst = std::min(worst, inside ? 1 - double(cv::countNonZero(hole)) / inside : 0.0);
-    }
-    best_coverage = std::max(best_coverage, worst);
-    return worst >= 0.97;
-  };
-  // On the plane, clear of other objects, first; then anywhere the model covers.
-  size_t near_objects = 0;
-  for (bool anywhere : {false, true}) {
-    if (anywhere && plane) std::fprintf(stderr, "eval: %s: no covered place on the plane; the box stands on any scene point\n", p.name.c_str());
-    for (const auto& [distance, x] : candidates) {
-      if (!anywhere && plane) {
-        if (!onPlane(x)) continue;
-        if (offPlaneNear(x)) {
-          ++near_objects;
-          continue;
-        }
-      }
-      const eval::BoxOccluder box = boxOn(x);
-      if (covered(box)) return box;
-    }
-    if (!plane) break;
-  }
-  throw std::runtime_error(p.name + ": no place for the box stays in view and in the model over the held-out frames (" +
-                           std::to_string(candidates.size()) + " candidates wholly in view, " + std::to_string(near_objects) +
-                           " next to an object off the plane; the best covered " + std::to_string(int(100 * best_coverage)) +
-                           "% of its pixels in its worst frame, 97% needed)");
-}
-
-// PSNR of `photo` against a render over the object pixels the render covers (the object: grey
-// above the black cloth's 20-35, opened so that bright specks do not count).
-double objectPsnr(const RenderedView& render, const cv::Mat& photo) {
-  cv::Mat grey, object, diff;
-  cv::cvtColor(photo, grey, cv::COLOR_BGR2GRAY);
-  cv::threshold(grey, object, 40, 255, cv::THRESH_BINARY);
-  cv::morphologyEx(object, object, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
-  object &= render.coverage;
-  const int n = cv::countNonZero(object);
-  if (n == 0) return 0;
-  cv::absdiff(render.colour, photo, diff);
-  diff.convertTo(diff, CV_32F);
-  diff = diff.mul(diff);
-  diff.setTo(cv::Scalar::all(0), object == 0);
-  const cv::Scalar sum = cv::sum(diff);
-  return 10 * std::log10(255.0 * 255.0 / std::max((sum[0] + sum[1] + sum[2]) / (3.0 * n), 1e-10));
 }
 
 // Middlebury's gantry had two configurations; in the second the cameras are rolled half a turn
@@ -335,7 +216,7 @@ void orientSecondConfiguration(const SequenceSpec& spec, Loaded& loaded, const S
     const RenderedView render = renderModelAtPose(renderer, *f.reference, view, RenderSettings{});
     cv::rotate(f.image, turned, cv::ROTATE_180);
     ++checked;
-    if (objectPsnr(render, turned) > objectPsnr(render, f.image)) {
+    if (eval::objectPsnr(render.colour, render.coverage, turned) > eval::objectPsnr(render.colour, render.coverage, f.image)) {
       turned.copyTo(f.image);
       ++turned_count;
     }
@@ -369,8 +250,8 @@ Prepared prepare(const SequenceSpec& spec, Loaded& loaded, const Settings& confi
     }
     const OfflineResult built = buildFromPosedImages(views, config.capture);
     if (!built.message.empty()) throw std::runtime_error(spec.name + ": offline build failed: " + built.message);
-    p.model = built.model;
-    for (const auto& v : p.model.vertices) points.push_back(v.cast<double>());
+    p.model = std::make_shared<const TexturedModel>(built.model);
+    for (const auto& v : p.model->vertices) points.push_back(v.cast<double>());
     p.model_note = "offline build of " + std::to_string(views.size()) + " posed views";
   } else {
     CaptureSession session(loaded.camera, config.capture);
@@ -384,7 +265,7 @@ Prepared prepare(const SequenceSpec& spec, Loaded& loaded, const Settings& confi
     }
     if (session.model().keyframes.empty()) throw std::runtime_error(spec.name + ": the capture never bootstrapped");
     const CaptureSummary summary = session.finish();
-    p.model = session.model();
+    p.model = std::make_shared<const TexturedModel>(session.model());
     // The similarity from the reference frame into the model's, fitted on the capture frames only.
     // Camera centres alone leave the rotation loose about a nearly straight path, so a point
     // one scene depth along each optical axis is paired too (its length in model units from a
@@ -394,7 +275,7 @@ Prepared prepare(const SequenceSpec& spec, Loaded& loaded, const Settings& confi
     // The keyframes carry the model's final frame (finish() bundle-adjusts them; the tracked
     // trajectory is from before that); their timestamps name their frames.
     std::vector<std::pair<WorldToCamera, WorldToCamera>> pairs;
-    for (const Keyframe& kf : p.model.keyframes) {
+    for (const Keyframe& kf : p.model->keyframes) {
       const int64_t index = kf.timestamp_ns / kFrameIntervalNs;
       if (index < 0 || index >= n) continue;
       const auto& r = loaded.frames[size_t(index)].reference;
@@ -448,7 +329,7 @@ std::vector<HeldFrame> makeHeldFrames(const Prepared& p, const Loaded& loaded, c
     HeldFrame h;
     cv::Mat untouched = loaded.frames[size_t(p.held[j])].image.clone();
     if (light) {
-      const cv::Mat depth = renderMeshDepth(p.model, p.held_poses[j], view);
+      const cv::Mat depth = renderMeshDepth(*p.model, p.held_poses[j], view);
       const double t = p.held.size() > 1 ? double(j) / double(p.held.size() - 1) : 0;
       eval::applyLighting(untouched, t, *light, depth, p.held_poses[j], view);
     }
@@ -538,7 +419,7 @@ double ibrAtReferencePoses(const Prepared& p, const std::vector<HeldFrame>& held
                            const RenderSettings& render) {
   const CameraIntrinsics view = p.camera.withoutDistortion();
   IbrRenderer renderer;
-  renderer.setModel(p.model);
+  renderer.setModel(*p.model);
   renderer.setSettings(render);
   RoiCompositor compositor;
   compositor.setBlurRadius(options.blur_radius);
@@ -609,8 +490,8 @@ void runEval(const EvalArgs& a) {
       continue;
     }
     std::fprintf(stderr, "eval: %s: %s; %zu keyframes, %zu vertices; box %.3g x %.3g x %.3g (model units)\n",
-                 spec.name.c_str(), prepared.model_note.c_str(), prepared.model.keyframes.size(),
-                 prepared.model.vertices.size(), prepared.box.width, prepared.box.depth, prepared.box.height);
+                 spec.name.c_str(), prepared.model_note.c_str(), prepared.model->keyframes.size(),
+                 prepared.model->vertices.size(), prepared.box.width, prepared.box.depth, prepared.box.height);
     for (int lit = 0; lit < (a.lighting ? 2 : 1); ++lit) {
       const eval::LightingChange light = lightingFor(prepared);
       const auto held = makeHeldFrames(prepared, loaded, lit ? &light : nullptr);

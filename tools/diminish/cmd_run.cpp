@@ -15,6 +15,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <optional>
 
 #include <nlohmann/json.hpp>
@@ -29,6 +30,7 @@
 #include "diminish/commands.h"
 #include "diminish/roi.h"
 #include "diminish/run_support.h"
+#include "eval/box_placement.h"
 #include "eval/dr_metrics.h"
 #include "eval/occluder.h"
 #include "model/model_store.h"
@@ -102,24 +104,15 @@ std::string poseColumns(const std::optional<WorldToCamera>& pose) {
 }
 
 // Where the box goes: on the surface under `pixel` of the first tracked clean frame, its size
-// given in pixels at that depth, its width along the camera's x axis laid flat.
+// given in pixels at that depth (eval::boxAtPixel).
 eval::BoxOccluder boxAt(const DiminishPipeline& clean, const std::vector<double>& spec) {
-  const cv::Point2f pixel{float(spec[0]), float(spec[1])};
   const IbrFrame& ibr = clean.ibr();
   if (!clean.sceneUp()) throw std::runtime_error("--paste-box: the model has no up axis (no dominant plane found)");
-  const auto roi = placeRoiAtPixelSized(pixel, spec[2] / 2, spec[3], ibr.depth, ibr.intrinsics, ibr.pose, *clean.sceneUp());
-  if (!roi) throw std::runtime_error("--paste-box: the model has no surface under pixel " + std::to_string(int(spec[0])) + "," +
+  const auto box = eval::boxAtPixel({float(spec[0]), float(spec[1])}, spec[2], spec[3], ibr.depth, ibr.intrinsics, ibr.pose,
+                                    *clean.sceneUp());
+  if (!box) throw std::runtime_error("--paste-box: the model has no surface under pixel " + std::to_string(int(spec[0])) + "," +
                                      std::to_string(int(spec[1])));
-  eval::BoxOccluder box;
-  box.base_centre = roi->base_centre;
-  box.up = roi->axis;
-  Eigen::Vector3d right = ibr.pose.rotation.row(0).transpose();
-  right -= right.dot(box.up) * box.up;
-  box.forward = right.normalized();
-  box.width = 2 * roi->radius;
-  box.depth = 2 * roi->radius * 0.7;
-  box.height = roi->height;
-  return box;
+  return *box;
 }
 
 class Outputs {
@@ -236,8 +229,10 @@ void run(const RunArgs& a) {
   }
   const DiminishOptions options = diminishOptionsFrom(config);
   const RenderSettings render = renderSettingsFrom(config.render);
+  // The pipelines share the model and keep it alive; --save-model writes a copy with the ROIs.
+  const auto shared_model = std::make_shared<const TexturedModel>(std::move(model));
 
-  std::vector<CylinderRoi> rois = model.rois;
+  std::vector<CylinderRoi> rois = shared_model->rois;
   std::vector<CylinderRoi> given;  // --cylinder: their axis is the scene's up, known once the pipeline is made
   for (const std::string& c : a.cylinders) {
     const auto v = parseNumbers(c, 5, "--cylinder");
@@ -253,7 +248,7 @@ void run(const RunArgs& a) {
   std::map<int64_t, WorldToCamera> clean_poses;
   if (!a.paste_box.empty()) {
     const auto spec = parseNumbers(a.paste_box, 4, "--paste-box");
-    DiminishPipeline clean(model, camera, options, render);
+    DiminishPipeline clean(shared_model, camera, options, render);
     auto source = openSource(a, range);
     ImageFrame frame;
     cv::Mat out;
@@ -267,7 +262,7 @@ void run(const RunArgs& a) {
     rois.push_back(eval::boundingCylinder(*box, 0.15));
   }
 
-  DiminishPipeline pipeline(model, camera, options, render);
+  DiminishPipeline pipeline(shared_model, camera, options, render);
   if (!given.empty() && !pipeline.sceneUp())
     throw std::runtime_error("--cylinder: the model has no up axis (no dominant plane found)");
   for (CylinderRoi& roi : given) {
@@ -354,9 +349,10 @@ void run(const RunArgs& a) {
                 s.psnr_mask, s.ssim_mask, u.psnr_mask);
   }
   if (!a.save_model.empty()) {
-    model.rois = pipeline.rois();
-    if (!model.scene_up) model.scene_up = pipeline.sceneUp();
-    writeWholeModel(model, a.save_model, model.metadata.camera_identity.empty() ? a.sequence : model.metadata.camera_identity);
+    TexturedModel saved = *shared_model;
+    saved.rois = pipeline.rois();
+    if (!saved.scene_up) saved.scene_up = pipeline.sceneUp();
+    writeWholeModel(saved, a.save_model, saved.metadata.camera_identity.empty() ? a.sequence : saved.metadata.camera_identity);
     std::cout << "run: wrote the model to " << a.save_model << "\n";
   }
   std::ofstream(fs::path(a.output) / "summary.json") << summary.dump(2) << "\n";

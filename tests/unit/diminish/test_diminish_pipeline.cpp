@@ -3,6 +3,7 @@
 // the scene, and the fail-safes: a frame that cannot be tracked, a hand passing through, a scene
 // that changed since the capture, diminishing switched off.
 #include <cmath>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -13,6 +14,7 @@
 #include "capture/capture_session.h"
 #include "diminish/diminish_pipeline.h"
 #include "diminish/roi.h"
+#include "eval/box_placement.h"
 #include "eval/dr_metrics.h"
 #include "eval/occluder.h"
 #include "test_tracking_data.h"
@@ -25,7 +27,7 @@ namespace {
 constexpr int kCaptureEnd = 56;  // frames 0..55 pre-observed, 56..79 diminished
 
 struct HeldOut {
-  TexturedModel model;
+  std::shared_ptr<const TexturedModel> model;
   CameraIntrinsics camera;
   std::vector<cv::Mat> clean;                // frames 56..79 as recorded
   std::vector<std::optional<WorldToCamera>> clean_poses;  // tracked by the pipeline on the clean frames
@@ -65,7 +67,7 @@ const HeldOut& heldOut() {
       session.feed(f);
     }
     session.finish();
-    h.model = session.model();
+    h.model = std::make_shared<const TexturedModel>(session.model());
     for (size_t i = kCaptureEnd; i < video.frames.size(); ++i) h.clean.push_back(video.frames[i]);
     // A clean pass gives the poses the box is pasted with, and the surface it stands on.
     DiminishPipeline clean(h.model, h.camera, DiminishOptions{}, RenderSettings{});
@@ -80,13 +82,8 @@ const HeldOut& heldOut() {
       h.why_not = "the clean pass placed no box";
       return h;
     }
-    h.box.base_centre = base->base_centre;
-    h.box.up = base->axis;
-    const Eigen::Vector3d right = h.clean_poses.front().value_or(WorldToCamera{}).rotation.row(0).transpose();
-    h.box.forward = (right - right.dot(h.box.up) * h.box.up).normalized();
-    h.box.width = 2 * base->radius;
-    h.box.depth = 1.4 * base->radius;
-    h.box.height = base->height;
+    h.box = eval::boxFacing(h.clean_poses.front().value_or(WorldToCamera{}), base->base_centre, base->axis, 2 * base->radius,
+                            1.4 * base->radius, base->height);
     const CameraIntrinsics view = h.camera.withoutDistortion();
     for (size_t i = 0; i < h.clean.size(); ++i) {
       cv::Mat occluded = h.clean[i].clone(), raw_mask, mask, scratch = cv::Mat::zeros(view.height, view.width, CV_8U);
@@ -251,9 +248,24 @@ TEST_F(DiminishLoop, RefusesBadInput) {
   CylinderRoi bad;
   bad.radius = -1;
   EXPECT_THROW(pipeline.setRois({bad}), std::invalid_argument);
-  TexturedModel empty;
-  EXPECT_THROW(DiminishPipeline(empty, h.camera, DiminishOptions{}, RenderSettings{}), std::invalid_argument);
+  EXPECT_THROW(DiminishPipeline(std::make_shared<const TexturedModel>(), h.camera, DiminishOptions{}, RenderSettings{}),
+               std::invalid_argument);
+  EXPECT_THROW(DiminishPipeline(nullptr, h.camera, DiminishOptions{}, RenderSettings{}), std::invalid_argument);
   RenderSettings lagging;
   lagging.readback_pbo = true;
   EXPECT_THROW(DiminishPipeline(h.model, h.camera, DiminishOptions{}, lagging), std::invalid_argument);
+}
+
+TEST_F(DiminishLoop, KeepsItsModelAlive) {
+  const HeldOut& h = heldOut();
+  auto model = std::make_shared<const TexturedModel>(*h.model);
+  const std::weak_ptr<const TexturedModel> watch = model;
+  {
+    DiminishPipeline pipeline(std::move(model), h.camera, DiminishOptions{}, RenderSettings{});
+    ASSERT_FALSE(watch.expired()) << "the pipeline let go of the model it renders";
+    cv::Mat out;
+    for (size_t i = 0; i < 3; ++i) pipeline.process(frameOf(h.clean[i], i), out);
+    EXPECT_EQ(out.size(), cv::Size(h.camera.width, h.camera.height));
+  }
+  EXPECT_TRUE(watch.expired()) << "the model outlived the pipeline that alone held it";
 }

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -17,6 +18,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "camera/datasets/readers.h"
+#include "eval/box_placement.h"
 #include "eval/dr_metrics.h"
 #include "eval/lighting.h"
 #include "eval/occluder.h"
@@ -711,4 +713,194 @@ TEST(Inpaint, BaselinesChangeOnlyMaskPixelsAndFillThem) {
   cv::Mat out;
   EXPECT_THROW(inpaintBaseline(holed, cv::Mat(10, 10, CV_8UC1), InpaintMethod::Telea, out), std::invalid_argument);
   EXPECT_THROW(inpaintBaseline(holed, mask, InpaintMethod::Telea, out, 0), std::invalid_argument);
+}
+
+// ---- Where the box stands (eval/box_placement.h) ----
+
+namespace {
+
+// Where the ray through `pixel` of the pinhole `view` at `pose` meets the floor z = 0.
+Eigen::Vector3d floorUnder(const WorldToCamera& pose, const CameraIntrinsics& view, const Eigen::Vector2d& pixel) {
+  const Eigen::Vector3d ray = pose.rotation.transpose() * Eigen::Vector3d((pixel.x() - view.cx) / view.fx,
+                                                                           (pixel.y() - view.cy) / view.fy, 1.0);
+  const Eigen::Vector3d c = pose.cameraCentre();
+  return c - c.z() / ray.z() * ray;
+}
+
+// The camera z of the floor z = 0 at every pixel of `view` (0 where the ray misses it).
+cv::Mat floorDepth(const WorldToCamera& pose, const CameraIntrinsics& view) {
+  cv::Mat depth(view.height, view.width, CV_32F, cv::Scalar(0));
+  const Eigen::Vector3d c = pose.cameraCentre();
+  for (int v = 0; v < view.height; ++v)
+    for (int u = 0; u < view.width; ++u) {
+      const Eigen::Vector3d d(double(u - view.cx) / view.fx, double(v - view.cy) / view.fy, 1.0);
+      const double dz = (pose.rotation.transpose() * d).z();
+      if (dz < 0) depth.at<float>(v, u) = float(-c.z() / dz);
+    }
+  return depth;
+}
+
+// A flat floor z = 0 over [-3, 3]^2 (0.1 apart), a keyframe camera above it, and where `lid` is
+// given, a small square 0.3 above it there: an object standing on the floor.
+TexturedModel floorModel(const std::optional<Eigen::Vector3d>& lid) {
+  TexturedModel m;
+  const int n = 61;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) m.vertices.emplace_back(-3 + 0.1f * i, -3 + 0.1f * j, 0.0f);
+  for (uint32_t j = 0; j + 1 < uint32_t(n); ++j)
+    for (uint32_t i = 0; i + 1 < uint32_t(n); ++i) {
+      const uint32_t a = j * n + i;
+      m.triangles.push_back({a, a + 1, a + n + 1});
+      m.triangles.push_back({a, a + n + 1, a + n});
+    }
+  if (lid) {
+    const uint32_t a = uint32_t(m.vertices.size());
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i) m.vertices.push_back((*lid + Eigen::Vector3d(-0.1 + 0.1 * i, -0.1 + 0.1 * j, 0.3)).cast<float>());
+    for (uint32_t j = 0; j < 2; ++j)
+      for (uint32_t i = 0; i < 2; ++i) {
+        const uint32_t b = a + j * 3 + i;
+        m.triangles.push_back({b, b + 1, b + 4});
+        m.triangles.push_back({b, b + 4, b + 3});
+      }
+  }
+  Keyframe kf;
+  kf.pose = lookAt({0, -3, 3}, {0, 0, 0}, Eigen::Vector3d::UnitZ());
+  m.keyframes.push_back(kf);
+  return m;
+}
+
+// Five held-out views on an arc around the floor's centre.
+std::vector<WorldToCamera> arcViews() {
+  std::vector<WorldToCamera> poses;
+  for (double a : {-0.2, -0.1, 0.0, 0.1, 0.2})
+    poses.push_back(lookAt({3.2 * std::sin(a), -3.2 * std::cos(a), 2}, {0, 0, 0}, Eigen::Vector3d::UnitZ()));
+  return poses;
+}
+
+std::vector<Eigen::Vector3d> verticesOf(const TexturedModel& model) {
+  std::vector<Eigen::Vector3d> points;
+  for (const auto& v : model.vertices)
+    if (v.z() == 0) points.push_back(v.cast<double>());
+  return points;
+}
+
+void expectWhollyInView(const BoxOccluder& box, const std::vector<WorldToCamera>& poses, const CameraIntrinsics& view) {
+  const double margin = 0.03 * std::min(view.width, view.height);
+  for (const WorldToCamera& pose : poses)
+    for (const Eigen::Vector3d& corner : box.corners()) {
+      const Eigen::Vector3d c = pose.apply(corner);
+      ASSERT_GT(c.z(), 0);
+      const Eigen::Vector2d px = view.project(c);
+      EXPECT_GE(px.x(), margin);
+      EXPECT_GE(px.y(), margin);
+      EXPECT_LE(px.x(), view.width - margin);
+      EXPECT_LE(px.y(), view.height - margin);
+    }
+}
+
+}  // namespace
+
+TEST(BoxPlacement, BoxFacingStandsUprightAndFacesTheCamera) {
+  // A camera rolled by 30 degrees: the box's width still lies flat, along its x axis as far as it can.
+  WorldToCamera pose = lookAt({1, -3, 2}, {0, 0, 0}, Eigen::Vector3d::UnitZ());
+  pose.rotation = Eigen::AngleAxisd(30 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix() * pose.rotation;
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ(), base(0.2, 0.1, 0);
+  const BoxOccluder box = boxFacing(pose, base, up, 0.5, 0.3, 0.8);
+  EXPECT_EQ(box.validationError(), "");
+  EXPECT_NEAR(box.forward.norm(), 1, 1e-12);
+  EXPECT_NEAR(box.forward.dot(up), 0, 1e-12);
+  const Eigen::Vector3d camera_x = pose.rotation.row(0).transpose();
+  EXPECT_NEAR(box.forward.dot(camera_x), (camera_x - camera_x.dot(up) * up).norm(), 1e-12);  // the flat part of x
+  EXPECT_EQ(box.base_centre, base);
+  EXPECT_EQ(box.up, up);
+  EXPECT_EQ(box.width, 0.5);
+  EXPECT_EQ(box.depth, 0.3);
+  EXPECT_EQ(box.height, 0.8);
+}
+
+TEST(BoxPlacement, BoxAtPixelStandsOnTheSurfaceUnderThePixel) {
+  const CameraIntrinsics view = CameraIntrinsics::pinhole(320, 240, 300, 300, 159.5, 119.5);
+  const WorldToCamera pose = lookAt({0.3, -3, 2}, {0, 0, 0}, Eigen::Vector3d::UnitZ());
+  const cv::Mat depth = floorDepth(pose, view);
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  const auto box = boxAtPixel({180, 150}, 40, 60, depth, view, pose, up);
+  ASSERT_TRUE(box);
+  EXPECT_EQ(box->validationError(), "");
+  const Eigen::Vector3d expected = floorUnder(pose, view, {180, 150});
+  EXPECT_LT((box->base_centre - expected).norm(), 0.01) << box->base_centre.transpose() << " vs " << expected.transpose();
+  EXPECT_EQ(box->up, up);
+  const double z = pose.apply(box->base_centre).z();
+  EXPECT_NEAR(box->width, 40 * z / view.fx, 1e-9);
+  EXPECT_NEAR(box->depth, 0.7 * box->width, 1e-12);
+  EXPECT_NEAR(box->height, 60 * z / view.fy, 1e-9);
+  EXPECT_GT(box->forward.dot(pose.rotation.row(0).transpose()), 0.999);  // the camera's x axis is level here
+  // No surface under the pixel: no box.
+  EXPECT_FALSE(boxAtPixel({180, 150}, 40, 60, cv::Mat::zeros(240, 320, CV_32F), view, pose, up));
+}
+
+TEST(BoxPlacement, HeldOutBoxStandsNearTheLowerMiddleWhollyInView) {
+  const CameraIntrinsics view = CameraIntrinsics::pinhole(320, 240, 300, 300, 159.5, 119.5);
+  const std::vector<WorldToCamera> poses = arcViews();
+  const TexturedModel model = floorModel(std::nullopt);
+  std::vector<std::string> notes;
+  const BoxOccluder box = placeHeldOutBox(verticesOf(model), model, view, poses, 0.15,
+                                          [&](const std::string& note) { notes.push_back(note); });
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0].rfind("the box stands on the dominant plane (", 0), 0u) << notes[0];
+  EXPECT_LT((box.up - Eigen::Vector3d::UnitZ()).norm(), 1e-6) << box.up.transpose();
+  EXPECT_EQ(box.base_centre.z(), 0);
+  const Eigen::Vector3d target = floorUnder(poses[2], view, {0.5 * view.width, 0.55 * view.height});
+  EXPECT_LT((box.base_centre - target).norm(), 0.08) << box.base_centre.transpose() << " vs " << target.transpose();
+  const double z = poses[2].apply(box.base_centre).z();
+  EXPECT_NEAR(box.width, 0.15 * view.width * z / view.fx, 1e-9);
+  EXPECT_NEAR(box.depth, 0.6 * box.width, 1e-12);
+  EXPECT_NEAR(box.height, 1.2 * box.width, 1e-12);
+  expectWhollyInView(box, poses, view);
+}
+
+TEST(BoxPlacement, HeldOutBoxKeepsClearOfAnObjectOnThePlane) {
+  const CameraIntrinsics view = CameraIntrinsics::pinhole(320, 240, 300, 300, 159.5, 119.5);
+  const std::vector<WorldToCamera> poses = arcViews();
+  const Eigen::Vector3d target = floorUnder(poses[2], view, {0.5 * view.width, 0.55 * view.height});
+  const TexturedModel model = floorModel(target);  // an object right where the box would go
+  const BoxOccluder box = placeHeldOutBox(verticesOf(model), model, view, poses, 0.15);
+  EXPECT_EQ(box.base_centre.z(), 0);
+  // Not within about the box's width of the object's vertices.
+  EXPECT_GT((box.base_centre - target).head<2>().norm(), 0.1 + 0.5 * box.width) << box.base_centre.transpose();
+  expectWhollyInView(box, poses, view);
+}
+
+TEST(BoxPlacement, HeldOutBoxSaysWhyWhenNoPlaceQualifies) {
+  const CameraIntrinsics view = CameraIntrinsics::pinhole(320, 240, 300, 300, 159.5, 119.5);
+  const std::vector<WorldToCamera> poses = arcViews();
+  const TexturedModel model = floorModel(std::nullopt);
+  try {
+    placeHeldOutBox({Eigen::Vector3d(0, -10, 0)}, model, view, poses, 0.15);  // behind every camera
+    FAIL() << "a place behind the cameras was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("no place for the box"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("(0 candidates wholly in view"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(placeHeldOutBox(verticesOf(model), model, view, {}, 0.15), std::invalid_argument);
+}
+
+TEST(Metrics, ObjectPsnrScoresOnlyTheCoveredObject) {
+  // A bright object on a dark cloth, a bright speck on the cloth; the render is 10 off on the
+  // object, far off on the cloth, the speck and the uncovered part of the object.
+  cv::Mat photo(64, 64, CV_8UC3, cv::Scalar::all(25));
+  photo(cv::Rect(16, 16, 32, 32)).setTo(cv::Scalar(120, 130, 140));
+  photo.at<cv::Vec3b>(5, 5) = {200, 200, 200};
+  cv::Mat render;
+  cv::add(photo, cv::Scalar::all(10), render);
+  cv::Mat cloth(64, 64, CV_8U, cv::Scalar(255));
+  cloth(cv::Rect(16, 16, 32, 32)).setTo(0);
+  render.setTo(cv::Scalar::all(0), cloth);  // 25 off on the cloth, 200 on the speck
+  render(cv::Rect(40, 16, 8, 32)).setTo(cv::Scalar::all(255));
+  cv::Mat coverage(64, 64, CV_8U, cv::Scalar(255));
+  coverage(cv::Rect(40, 16, 8, 32)).setTo(0);
+  EXPECT_NEAR(objectPsnr(render, coverage, photo), 20 * std::log10(255.0 / 10), 1e-4);
+  EXPECT_NEAR(objectPsnr(photo, coverage, photo), 10 * std::log10(255.0 * 255.0 / 1e-10), 1e-6);  // no error
+  EXPECT_EQ(objectPsnr(render, cv::Mat::zeros(64, 64, CV_8U), photo), 0);  // nothing covered
+  EXPECT_EQ(objectPsnr(render, coverage, photo, 150), 0);                    // no object that bright
 }
