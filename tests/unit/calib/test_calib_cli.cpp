@@ -1,15 +1,14 @@
 // `diminish calibrate` end to end on ViSP's grid36 views, its error exits, and a capture that
 // finds the stored calibration by itself (and records it in the model).
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
 
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
 
+#include "../cli_test_support.h"
 #include "calib/calibration_store.h"
 #include "camera/datasets/readers.h"
 
@@ -18,22 +17,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Ran {
-  int status = -1;
-  std::string output;
-};
-
-Ran run(const std::string& args) {
-  Ran r;
-  const std::string command = std::string(DIMINISH_BIN_DIR) + "/diminish " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  if (!pipe) return r;
-  char buffer[512];
-  while (fgets(buffer, sizeof buffer, pipe)) r.output += buffer;
-  const int status = pclose(pipe);
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using test::Ran;
+using test::run;
 
 const fs::path kGrids = fs::path(DIMINISH_VISP_IMAGES_DIR) / "calibration";
 const std::string kCube = std::string(DIMINISH_SHARED_DIR) + "/data/visp-cube-moving";

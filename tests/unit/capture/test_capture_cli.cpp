@@ -1,40 +1,21 @@
 // `diminish capture` end to end: refuses without intrinsics, writes a model that verifies and
 // exports, never writes one for a still camera.
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
 
-#include <unistd.h>
-
 #include <gtest/gtest.h>
+
+#include "../cli_test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Ran {
-  int status = -1;
-  std::string output;
-};
+using diminish::test::Ran;
+using diminish::test::run;
 
-Ran run(const std::string& args) {
-  Ran r;
-  const std::string command = std::string(DIMINISH_BIN_DIR) + "/diminish " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  if (!pipe) return r;
-  char buffer[512];
-  while (fgets(buffer, sizeof buffer, pipe)) r.output += buffer;
-  const int status = pclose(pipe);
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-fs::path scratch(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("diminish-capture-cli-" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return dir / name;
-}
+fs::path scratch(const std::string& name) { return diminish::test::scratchFile("diminish-capture-cli", name); }
 
 const std::string kCube = std::string(DIMINISH_SHARED_DIR) + "/data/visp-cube-moving";
 

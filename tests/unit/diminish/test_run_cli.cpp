@@ -1,43 +1,23 @@
 // `diminish run` end to end, as README command (1) runs it: capture on the first frames of the
 // real ViSP cube, paste a box into the rest, diminish it; and the errors bad arguments get.
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
 
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+
+#include "../cli_test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Ran {
-  int status = -1;
-  std::string output;
-};
+using diminish::test::Ran;
+using diminish::test::run;
 
-Ran run(const std::string& args) {
-  Ran r;
-  const std::string command = std::string(DIMINISH_BIN_DIR) + "/diminish " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  if (!pipe) return r;
-  char buffer[512];
-  while (fgets(buffer, sizeof buffer, pipe)) r.output += buffer;
-  const int status = pclose(pipe);
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-fs::path scratch(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("diminish-run-cli-" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return dir / name;
-}
+fs::path scratch(const std::string& name) { return diminish::test::scratchFile("diminish-run-cli", name); }
 
 const std::string kCube = std::string(DIMINISH_VISP_IMAGES_DIR) + "/cube";
 const std::string kIntrinsics = std::string(DIMINISH_SOURCE_DIR) + "/config/demo/visp-cube-intrinsics.txt";
