@@ -6,16 +6,11 @@
 #include <opencv2/imgproc.hpp>
 
 #include "camera/datasets/readers.h"
-#include "diminishd_build.h"
 #include "gpu/gpu_context.h"
 #include "option_mapping.h"
 #include "output/frame_sink.h"
-#if DIMINISHD_HAVE_CAMERA_FACTORY
 #include "camera/open_camera_source.h"
-#endif
-#if DIMINISHD_HAVE_OUTPUT_FACTORY
 #include "output/open_frame_sink.h"
-#endif
 
 namespace diminish::daemon {
 
@@ -27,23 +22,15 @@ int64_t nowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
 }
 
-// The output when the build has no sink factory, or for "null".
-class NullSink final : public hal::FrameSink {
- public:
-  bool write(const ImageFrame&) override { return true; }
-  std::string describe() const override { return "null"; }
-};
-
 std::unique_ptr<hal::FrameSink> openSink(const std::string& spec, uint64_t max_file_bytes, std::string& error) {
-#if DIMINISHD_HAVE_OUTPUT_FACTORY
   hal::OutputLimits limits;
   limits.max_file_bytes = max_file_bytes;
-  return hal::openFrameSink(spec, error, limits);
-#else
-  if (spec == "null") return std::make_unique<NullSink>();
-  error = "output '" + spec + "': this build has only the null output (hal/output has no factory yet)";
-  return nullptr;
-#endif
+  auto sink = hal::openFrameSink(spec, limits);
+  if (!sink) {
+    error = sink.error();
+    return nullptr;
+  }
+  return std::move(*sink);
 }
 
 }  // namespace
@@ -128,7 +115,7 @@ bool Engine::renderAlive(std::chrono::milliseconds within) const {
 
 // ---- capture thread ----
 
-std::unique_ptr<hal::CameraSource> Engine::openSource(std::string& error) {
+Result<std::unique_ptr<hal::CameraSource>> Engine::openSource() {
   hal::ReplaySourceOptions replay;
   replay.intrinsics_file = config_.intrinsics;
   // A file that is not there yet (calibration pending) is not an error for the replay either.
@@ -137,25 +124,11 @@ std::unique_ptr<hal::CameraSource> Engine::openSource(std::string& error) {
   replay.replay.loop = config_.loop && !config_.step;
   replay.replay.start = config_.range_begin;
   replay.replay.end = config_.range_end;
-#if DIMINISHD_HAVE_CAMERA_FACTORY
   hal::LiveCameraOptions live;
   live.width = config_.width;
   live.height = config_.height;
   live.fps = config_.fps;
-  auto opened = hal::openCameraSource(config_.source, live, replay);
-  if (!opened) {
-    error = opened.error();
-    return nullptr;
-  }
-  return std::move(opened.value());
-#else
-  auto opened = hal::openReplaySource(config_.source, replay);
-  if (!opened) {
-    error = opened.error() + " (this build opens replays only: hal/camera has no live camera factory yet)";
-    return nullptr;
-  }
-  return std::unique_ptr<hal::CameraSource>(std::move(opened.value()));
-#endif
+  return hal::openCameraSource(config_.source, live, replay);
 }
 
 bool Engine::waitForWanted() {
@@ -192,14 +165,15 @@ void Engine::captureLoop() {
       reopened_pending = false;
     }
     if (!source) {
-      std::string error;
-      source = openSource(error);
-      if (!source) {
+      Result<std::unique_ptr<hal::CameraSource>> opened = openSource();
+      if (!opened) {
+        const std::string error = opened.error();
         if (error != last_problem) notify([error](EngineListener& l) { l.onSource({SourceReport::Kind::Missing, error}); });
         last_problem = error;
         pause(std::chrono::milliseconds(1000));  // the reopen loop
         continue;
       }
+      source = std::move(*opened);
       calibrated = false;
       if (source->info().intrinsics) {  // known before any frame (a step replay reads none until asked)
         std::lock_guard lock(info_mutex_);
@@ -412,15 +386,6 @@ void Engine::placeRoi(cv::Point2f pixel, double radius_px, double height_px,
   });
 }
 
-void Engine::sceneUp(std::function<void(std::optional<Eigen::Vector3d>)> done) {
-  onRender([this, done = std::move(done)](RenderState& s) {
-    std::optional<Eigen::Vector3d> up;
-    if (s.pipeline) up = s.pipeline->sceneUp();
-    else if (s.model) up = s.model->scene_up;
-    loop_.post([done, up] { done(up); });
-  });
-}
-
 void Engine::snapshot(std::function<void(std::optional<Snapshot>)> done) {
   onRender([this, done = std::move(done)](RenderState& s) {
     std::optional<Snapshot> shot;
@@ -530,7 +495,7 @@ void Engine::renderLoop() {
         const auto k = camera();
         try {
           if (!k) throw std::runtime_error("the camera has no calibration");
-          s.pipeline = std::make_unique<DiminishPipeline>(*s.model, *k, config_.diminish, config_.render);
+          s.pipeline = std::make_unique<DiminishPipeline>(s.model, *k, config_.diminish, config_.render);
           s.pipeline->setRois(s.rois);
         } catch (const std::exception& e) {
           s.pipeline_failed = true;
@@ -578,9 +543,9 @@ void Engine::renderLoop() {
       bannered.image = s.shown_with_banner;
       shown = &bannered;
     }
-    if (s.sink && !s.sink->write(*shown)) {
+    if (Result<void> written = s.sink ? s.sink->write(*shown) : Result<void>(); !written) {
       if (!s.output_failed) {
-        const std::string why = s.sink->describe() + ": " + s.sink->lastError();
+        const std::string why = s.sink->describe() + ": " + written.error();
         notify([why](EngineListener& l) { l.onOutputError(why); });
       }
       s.output_failed = true;

@@ -102,14 +102,14 @@ class Engine {
   // Opened, and Ended at its end). Only for replays: the caller checks isReplay().
   void replay(FrameRange range);
   bool isReplay() const { return !hal::isLiveCameraSpec(config_.source); }
-  // Starts a capture session (passthrough output while it runs); false in `done` when the camera
-  // has no calibration yet.
+  // Starts a capture session (passthrough output while it runs); `done` gets an error when the
+  // camera has no calibration yet, else an empty string.
   void startCapture(std::function<void(std::string error)> done);
   // Ends the session and hands it over (null when none ran) for the model to be built elsewhere.
   void stopCapture(std::function<void(std::shared_ptr<CaptureSession>)> done);
   void cancelCapture();
   // Calibration mode: a board is looked for in every third frame (detection allocates; it is not
-  // for every displayed frame).
+  // for every displayed frame); `done` as for startCapture.
   void startCalibration(calib::SessionOptions options, std::function<void(std::string error)> done);
   void stopCalibration(std::function<void(std::shared_ptr<calib::CalibrationSession>)> done);
   void cancelCalibration();
@@ -120,9 +120,8 @@ class Engine {
   // Places an ROI through the last IBR depth (the pipeline must have tracked).
   void placeRoi(cv::Point2f pixel, double radius_px, double height_px,
                 std::function<void(std::optional<CylinderRoi>, std::string error, std::optional<Eigen::Vector3d> up)> done);
-  // Centre of the output view, for the "roi-centre" button.
+  // The last frame in and out (nullopt before the first frame).
   void snapshot(std::function<void(std::optional<Snapshot>)> done);
-  void sceneUp(std::function<void(std::optional<Eigen::Vector3d>)> done);
 
   // The degraded conditions, shown on the output (a line of text over the frame; a dark frame with
   // it once a second while no camera delivers). Empty: nothing shown.
@@ -147,7 +146,7 @@ class Engine {
   void renderLoop();
   void onRender(std::function<void(RenderState&)> task);
   void notify(std::function<void(EngineListener&)> call);
-  std::unique_ptr<hal::CameraSource> openSource(std::string& error);
+  Result<std::unique_ptr<hal::CameraSource>> openSource();
   bool waitForWanted();
   void setWanted(bool wanted);
 

@@ -108,8 +108,8 @@ void StateDir::writeState(const PersistentState& state) const {
   j["model"] = state.model;
   j["rois"] = nlohmann::json::array();
   for (const auto& r : state.rois) j["rois"].push_back(roiToJson(r));
-  if (const std::string error = writeFileAtomically(root_ / "daemon-state.json", j.dump(2) + "\n"); !error.empty())
-    throw std::runtime_error(error);
+  if (const Result<void> written = writeFileAtomically(root_ / "daemon-state.json", j.dump(2) + "\n"); !written)
+    throw std::runtime_error(written.error());
 }
 
 }  // namespace diminish::daemon

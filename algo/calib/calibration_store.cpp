@@ -214,8 +214,8 @@ fs::path CalibrationStore::save(StoredCalibration& c) const {
   fs::create_directories(file.parent_path(), ec);
   if (ec) fail(file.parent_path().string(), "cannot create the directory (" + ec.message() + "): give a writable --state-dir");
   const std::string text = calibrationToJson(c);
-  if (const std::string error = writeFileAtomically(file, text); !error.empty())
-    throw CalibrationStoreError(error + ": give a writable --state-dir");
+  if (const Result<void> written = writeFileAtomically(file, text); !written)
+    throw CalibrationStoreError(written.error() + ": give a writable --state-dir");
   return file;
 }
 
@@ -242,8 +242,8 @@ std::vector<StoredCalibration> CalibrationStore::modesOf(const std::string& iden
   return found;
 }
 
-std::optional<ResolvedIntrinsics> findStoredIntrinsics(const CalibrationStore& store, const std::string& identity,
-                                                       const CaptureMode& mode, std::string* why_not) {
+Result<ResolvedIntrinsics> findStoredIntrinsics(const CalibrationStore& store, const std::string& identity,
+                                                const CaptureMode& mode) {
   if (auto exact = store.find(identity, mode)) return ResolvedIntrinsics{exact->intrinsics, exact->id, "stored calibration " + exact->id, false};
   const std::vector<StoredCalibration> modes = store.modesOf(identity);
   const StoredCalibration* best = nullptr;
@@ -258,18 +258,13 @@ std::optional<ResolvedIntrinsics> findStoredIntrinsics(const CalibrationStore& s
                sizeText(mode.width, mode.height);
     return r;
   }
-  if (why_not) {
-    if (modes.empty())
-      *why_not = "camera '" + identity + "' has no calibration in " + (store.stateDir() / "calibrations").string() +
-                 ": run `diminish calibrate`";
-    else {
-      std::string list;
-      for (const auto& c : modes) list += (list.empty() ? "" : ", ") + c.mode.key();
-      *why_not = "camera '" + identity + "' is calibrated in mode " + list + " but not in " + mode.key() +
-                 " (another aspect ratio or crop: the field of view differs): calibrate this mode";
-    }
-  }
-  return std::nullopt;
+  if (modes.empty())
+    return Failure{"camera '" + identity + "' has no calibration in " + (store.stateDir() / "calibrations").string() +
+                   ": run `diminish calibrate`"};
+  std::string list;
+  for (const auto& c : modes) list += (list.empty() ? "" : ", ") + c.mode.key();
+  return Failure{"camera '" + identity + "' is calibrated in mode " + list + " but not in " + mode.key() +
+                 " (another aspect ratio or crop: the field of view differs): calibrate this mode"};
 }
 
 ModelCameraCheck checkModelCamera(const ModelMetadata& model, const std::string& live_identity, const CameraIntrinsics& live) {

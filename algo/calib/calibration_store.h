@@ -15,6 +15,8 @@
 #include "core/camera_intrinsics.h"
 #include "model/textured_model.h"
 
+#include "core/result.h"
+
 namespace diminish::calib {
 
 // Every failure of the store names the file and the problem.
@@ -94,9 +96,9 @@ struct ResolvedIntrinsics {
 
 // The stored calibration of this camera in this mode; else one of its other modes with the same
 // aspect ratio and crop, rescaled to this resolution (the largest such mode: scaling down loses
-// least). nullopt with `why_not` set when there is none.
-std::optional<ResolvedIntrinsics> findStoredIntrinsics(const CalibrationStore& store, const std::string& camera_identity,
-                                                       const CaptureMode& mode, std::string* why_not = nullptr);
+// least). A failure says why there is none and what to do.
+Result<ResolvedIntrinsics> findStoredIntrinsics(const CalibrationStore& store, const std::string& camera_identity,
+                                                const CaptureMode& mode);
 
 // Whether a model captured with one camera may be used with the live one.
 struct ModelCameraCheck {

@@ -5,15 +5,26 @@
 
 #include <cerrno>
 #include <cstring>
+#include <string>
 
 namespace diminish {
 
-std::string writeFileAtomically(const std::filesystem::path& file, std::string_view text) {
-  namespace fs = std::filesystem;
-  const fs::path temporary = file.string() + ".partial";
+namespace fs = std::filesystem;
+
+namespace {
+
+Result<void> removeAndFail(const fs::path& temporary, std::string why) {
   std::error_code ec;
+  fs::remove(temporary, ec);
+  return Failure{std::move(why)};
+}
+
+}  // namespace
+
+Result<void> writeFileAtomically(const fs::path& file, std::string_view text) {
+  const fs::path temporary = file.string() + ".partial";
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return temporary.string() + ": cannot write (" + std::strerror(errno) + ")";
+  if (fd < 0) return Failure{temporary.string() + ": cannot write (" + std::strerror(errno) + ")"};
   size_t written = 0;
   while (written < text.size()) {
     const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
@@ -21,21 +32,24 @@ std::string writeFileAtomically(const std::filesystem::path& file, std::string_v
     if (n <= 0) {
       const std::string why = n < 0 ? std::strerror(errno) : "nothing written";
       ::close(fd);
-      fs::remove(temporary, ec);
-      return temporary.string() + ": write failed (" + why + ")";
+      return removeAndFail(temporary, temporary.string() + ": write failed (" + why + ")");
     }
     written += size_t(n);
   }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    const std::string why = std::strerror(errno);
-    fs::remove(temporary, ec);
-    return temporary.string() + ": cannot flush to disk (" + why + ")";
-  }
+  if (::close(fd) != 0) return removeAndFail(temporary, temporary.string() + ": write failed (" + std::strerror(errno) + ")");
+  return replaceWithTemporary(temporary, file);
+}
+
+Result<void> replaceWithTemporary(const fs::path& temporary, const fs::path& file) {
+  const int fd = ::open(temporary.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return removeAndFail(temporary, temporary.string() + ": cannot open (" + std::strerror(errno) + ")");
+  const bool flushed = ::fsync(fd) == 0;
+  const std::string why = flushed ? "" : std::strerror(errno);
+  ::close(fd);
+  if (!flushed) return removeAndFail(temporary, temporary.string() + ": cannot flush to disk (" + why + ")");
+  std::error_code ec;
   fs::rename(temporary, file, ec);
-  if (ec) {
-    fs::remove(temporary, ec);
-    return file.string() + ": cannot replace (" + ec.message() + ")";
-  }
+  if (ec) return removeAndFail(temporary, file.string() + ": cannot replace (" + ec.message() + ")");
   // The rename itself is durable only once the directory is.
   const fs::path directory = file.has_parent_path() ? file.parent_path() : fs::path(".");
   if (const int dir = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dir >= 0) {

@@ -12,6 +12,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/result.h"
+
 namespace diminish {
 
 enum class ImageFormat { Png, Jpeg, Webp };
@@ -44,9 +46,9 @@ struct EncodedImageHeader {
 };
 
 // Reads the format and size from an encoded image's own header, touching nothing else, so a
-// size can be checked against a limit before a decoder allocates for it. Empty result with
-// `why` filled when the bytes are not a PNG, JPEG or WebP header this code understands.
-std::optional<EncodedImageHeader> readEncodedImageHeader(const uint8_t* data, size_t size, std::string* why);
+// size can be checked against a limit before a decoder allocates for it. A failure says why when
+// the bytes are not a PNG, JPEG or WebP header this code understands.
+Result<EncodedImageHeader> readEncodedImageHeader(const uint8_t* data, size_t size);
 
 // Decodes into `out` as CV_8UC1 (channels 1) or CV_8UC3 BGR (channels 3), reusing `out`'s
 // buffer when it has the right size. False when the bytes do not decode.

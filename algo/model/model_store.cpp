@@ -623,9 +623,8 @@ Keyframe ModelStore::decodeKeyframe(KeyframeRecord record, const uint8_t* blob, 
   const std::string problem = recordProblem(record, options_);
   if (!problem.empty()) fail(which + problem);
   const std::string described = "image blob (" + record.image_codec + ", " + std::to_string(size) + " bytes)";
-  std::string why;
-  const std::optional<EncodedImageHeader> header = readEncodedImageHeader(blob, size, &why);
-  if (!header) fail(which + described + " is not an image: " + why);
+  const Result<EncodedImageHeader> header = readEncodedImageHeader(blob, size);
+  if (!header) fail(which + described + " is not an image: " + header.error());
   if (imageFormatName(header->format) != record.image_codec)
     fail(which + described + " holds " + std::string(imageFormatName(header->format)) + " data");
   // Checked before decoding: a decoder allocates what the blob's header says.

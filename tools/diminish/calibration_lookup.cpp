@@ -28,16 +28,16 @@ ResolvedCamera resolveCamera(const hal::SourceInfo& info, cv::Size size, const C
   calib::CaptureMode mode;
   mode.width = size.width;
   mode.height = size.height;
-  std::string why_not;
-  std::optional<calib::ResolvedIntrinsics> found;
-  try {
-    found = calib::findStoredIntrinsics(store, r.identity, mode, &why_not);
-  } catch (const calib::CalibrationStoreError& e) {
-    throw std::runtime_error(std::string("stored calibration: ") + e.what());
-  }
+  const Result<calib::ResolvedIntrinsics> found = [&] {
+    try {
+      return calib::findStoredIntrinsics(store, r.identity, mode);
+    } catch (const calib::CalibrationStoreError& e) {  // a stored file that cannot be read
+      throw std::runtime_error(std::string("stored calibration: ") + e.what());
+    }
+  }();
   if (!found)
     throw std::runtime_error("no camera intrinsics: give --intrinsics or calibrate the camera (the source carries none; " +
-                             why_not + "; --camera ID names the camera a recording came from)");
+                             found.error() + "; --camera ID names the camera a recording came from)");
   r.intrinsics = found->intrinsics;
   r.calibration_id = found->calibration_id;
   r.origin = found->origin;

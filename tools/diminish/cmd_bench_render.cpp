@@ -283,9 +283,9 @@ void runBench(const Options& options) {
   hal::GpuContextOptions gpu;
   gpu.platform = hal::gpuPlatformFromName(settings().gpu.platform).value_or(hal::GpuPlatform::Auto);
   gpu.drm_node = settings().gpu.drm_node;
-  hal::GpuContext::Created created = hal::GpuContext::create(gpu);
-  if (!created.context) throw std::runtime_error(created.error);
-  const hal::GpuContextInfo& info = created.context->info();
+  Result<std::unique_ptr<hal::GpuContext>> created = hal::GpuContext::create(gpu);
+  if (!created) throw std::runtime_error(created.error());
+  const hal::GpuContextInfo& info = (*created)->info();
   const RenderSettings base = renderSettingsFrom(settings().render);
   std::printf("## diminish bench render\n\nGPU: %s | %s (EGL %s, %s)\n", info.gl_renderer.c_str(), info.gl_version.c_str(),
               std::string(hal::gpuPlatformName(info.platform)).c_str(), info.device.c_str());

@@ -21,6 +21,7 @@
 #include "diminish/commands.h"
 #include "eval/trajectory.h"
 #include "model/model_store.h"
+#include "option_mapping.h"
 
 namespace diminish::tool {
 namespace {
@@ -80,18 +81,12 @@ ModelMetadata metadataFor(const TexturedModel& model, const CaptureCamera& camer
   return m;
 }
 
-// Writes the whole model to `path` (atomically: a temporary file renamed over it).
-void writeWholeModel(const TexturedModel& model, const std::string& path, const CaptureCamera& identity) {
-  const std::string temporary = path + ".partial";
-  {
-    CreateOptions create;
-    create.overwrite = true;
-    ModelStore store = ModelStore::create(temporary, metadataFor(model, identity), create);
-    for (const Keyframe& kf : model.keyframes) store.appendKeyframe(kf);
-    store.writeGeometry(model.vertices, model.triangles);
-    if (!model.colour_ratios.empty()) store.writeColourRatios(model.colour_ratios);
-  }
-  std::filesystem::rename(temporary, path);
+// Writes the whole model to `path` atomically (config/option_mapping.h), with this capture's
+// camera identity and stored calibration.
+void writeWholeModel(const TexturedModel& model, const std::string& path, const CaptureCamera& camera) {
+  TexturedModel copy = model;  // keyframe images are shared, not copied
+  copy.metadata.calibration_id = camera.calibration_id;
+  diminish::writeWholeModel(copy, path, camera.identity);
 }
 
 std::optional<std::vector<hal::TrajectoryPose>> readReference(const std::string& file) {

@@ -106,9 +106,8 @@ TEST_F(Store, AnotherResolutionOfTheSameAspectIsRescaled) {
   CaptureMode vga;
   vga.width = 640;
   vga.height = 480;
-  std::string why;
-  const auto found = findStoredIntrinsics(store, "cam", vga, &why);
-  ASSERT_TRUE(found) << why;
+  const auto found = findStoredIntrinsics(store, "cam", vga);
+  ASSERT_TRUE(found) << found.error();
   EXPECT_TRUE(found->rescaled);
   EXPECT_EQ(found->intrinsics, big.intrinsics.resized(640, 480));
   EXPECT_EQ(found->calibration_id, big.id);
@@ -127,14 +126,15 @@ TEST_F(Store, AnotherAspectOrNoCalibrationSaysWhatToDo) {
   CaptureMode square;
   square.width = 480;
   square.height = 480;
-  std::string why;
-  EXPECT_FALSE(findStoredIntrinsics(store, "cam", square, &why));
-  EXPECT_NE(why.find("has no calibration"), std::string::npos) << why;
-  EXPECT_NE(why.find("diminish calibrate"), std::string::npos) << why;
+  const auto none = findStoredIntrinsics(store, "cam", square);
+  EXPECT_FALSE(none);
+  EXPECT_NE(none.error().find("has no calibration"), std::string::npos) << none.error();
+  EXPECT_NE(none.error().find("diminish calibrate"), std::string::npos) << none.error();
   StoredCalibration c = sample("cam", 640, 480);
   store.save(c);
-  EXPECT_FALSE(findStoredIntrinsics(store, "cam", square, &why));
-  EXPECT_NE(why.find("calibrated in mode 640x480 but not in 480x480"), std::string::npos) << why;
+  const auto other = findStoredIntrinsics(store, "cam", square);
+  EXPECT_FALSE(other);
+  EXPECT_NE(other.error().find("calibrated in mode 640x480 but not in 480x480"), std::string::npos) << other.error();
 }
 
 TEST_F(Store, BadFilesAreRefusedNamingTheFile) {

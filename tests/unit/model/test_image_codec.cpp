@@ -30,9 +30,8 @@ TEST(ImageCodec, HeaderGivesFormatSizeAndChannelsWithoutDecoding) {
   for (const Case& c : cases) {
     const cv::Mat image = test::patternImage(123, 45, c.channels, 3);
     const std::vector<uint8_t> blob = encodeImage(image, c.encoding);
-    std::string why;
-    const std::optional<EncodedImageHeader> header = readEncodedImageHeader(blob.data(), blob.size(), &why);
-    ASSERT_TRUE(header) << c.encoding.label() << ": " << why;
+    const Result<EncodedImageHeader> header = readEncodedImageHeader(blob.data(), blob.size());
+    ASSERT_TRUE(header) << c.encoding.label() << ": " << header.error();
     EXPECT_EQ(header->format, c.encoding.format) << c.encoding.label();
     EXPECT_EQ(header->width, 123) << c.encoding.label();
     EXPECT_EQ(header->height, 45) << c.encoding.label();
@@ -42,15 +41,16 @@ TEST(ImageCodec, HeaderGivesFormatSizeAndChannelsWithoutDecoding) {
 
 TEST(ImageCodec, GarbageAndTruncatedHeadersAreRefusedWithAReason) {
   const std::vector<uint8_t> garbage = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20};
-  std::string why;
-  EXPECT_FALSE(readEncodedImageHeader(garbage.data(), garbage.size(), &why));
-  EXPECT_NE(why.find("not a PNG, JPEG or WebP"), std::string::npos) << why;
+  const auto garbled = readEncodedImageHeader(garbage.data(), garbage.size());
+  EXPECT_FALSE(garbled);
+  EXPECT_NE(garbled.error().find("not a PNG, JPEG or WebP"), std::string::npos) << garbled.error();
 
   const std::vector<uint8_t> png = encodeImage(test::patternImage(20, 10, 3, 1), {ImageFormat::Png, 1});
-  EXPECT_FALSE(readEncodedImageHeader(png.data(), 12, &why));
+  EXPECT_FALSE(readEncodedImageHeader(png.data(), 12));
   const std::vector<uint8_t> jpeg = encodeImage(test::patternImage(20, 10, 3, 1), {ImageFormat::Jpeg, 90});
-  EXPECT_FALSE(readEncodedImageHeader(jpeg.data(), 40, &why));  // cut before the frame header
-  EXPECT_NE(why.find("JPEG"), std::string::npos) << why;
+  const auto cut = readEncodedImageHeader(jpeg.data(), 40);  // cut before the frame header
+  EXPECT_FALSE(cut);
+  EXPECT_NE(cut.error().find("JPEG"), std::string::npos) << cut.error();
 
   cv::Mat out;
   EXPECT_FALSE(decodeImage(garbage.data(), garbage.size(), 3, out));
