@@ -125,6 +125,46 @@ Option textOption(std::string key, std::string help, std::function<std::string&(
   return o;
 }
 
+// A choice stored as an enum: the name is converted once, here, and printed back from the table.
+template <typename E>
+Option enumOption(std::string key, std::string help, std::vector<std::pair<const char*, E>> names, std::function<E&(Settings&)> field) {
+  Option o;
+  o.key = std::move(key);
+  std::string list;
+  for (const auto& [name, value] : names) list += (list.empty() ? "" : ", ") + std::string(name);
+  o.help = std::move(help) + " (" + list + ")";
+  o.assign = [=](Settings& s, const toml::node& node) -> std::string {
+    const auto v = node.value<std::string>();
+    if (!node.is_string() || !v) return "must be a string";
+    for (const auto& [name, value] : names)
+      if (*v == name) {
+        field(s) = value;
+        return {};
+      }
+    return "must be one of " + list;
+  };
+  o.show = [=](const Settings& s) {
+    Settings copy = s;
+    for (const auto& [name, value] : names)
+      if (field(copy) == value) return "\"" + std::string(name) + "\"";
+    return std::string("\"?\"");
+  };
+  return o;
+}
+
+const std::vector<std::pair<const char*, ButtonAction>>& buttonActionNames() {
+  static const std::vector<std::pair<const char*, ButtonAction>> names = {
+      {"capture-toggle", ButtonAction::CaptureToggle}, {"capture-cancel", ButtonAction::CaptureCancel},
+      {"diminish-toggle", ButtonAction::DiminishToggle}, {"roi-centre", ButtonAction::RoiCentre},
+      {"roi-clear", ButtonAction::RoiClear}, {"snapshot", ButtonAction::Snapshot},
+      {"calibrate-toggle", ButtonAction::CalibrateToggle}, {"none", ButtonAction::None}};
+  return names;
+}
+
+Option buttonOption(std::string key, std::string help, std::function<ButtonAction&(Settings&)> field) {
+  return enumOption<ButtonAction>(std::move(key), std::move(help), buttonActionNames(), std::move(field));
+}
+
 Option intChoiceOption(std::string key, std::string help, std::vector<int> choices, std::function<int&(Settings&)> field) {
   Option o;
   o.key = std::move(key);
@@ -180,8 +220,9 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> double& { return s.capture.max_still_fraction; }),
       intOption("capture.max_bootstrap_frames", "Bootstrap: frames one initial frame is given before retrying from a new one", 2, 10000,
                 [](Settings& s) -> int& { return s.capture.max_bootstrap_frames; }),
-      choiceOption("capture.essential_solver", "Bootstrap: essential matrix solver, five-point (Nister) or eight-point (the paper's)", {"five-point", "eight-point"},
-                [](Settings& s) -> std::string& { return s.capture.essential_solver; }),
+      enumOption<EssentialSolver>("capture.essential_solver", "Bootstrap: essential matrix solver, five-point (Nister) or eight-point (the paper's)",
+                {{"five-point", EssentialSolver::FivePoint}, {"eight-point", EssentialSolver::EightPoint}},
+                [](Settings& s) -> EssentialSolver& { return s.capture.essential_solver; }),
       realOption("capture.essential_threshold_px", "Bootstrap: RANSAC inlier distance to the epipolar line, in pixels", 0.1, 20,
                 [](Settings& s) -> double& { return s.capture.essential_threshold_px; }),
       realOption("capture.max_reprojection_px", "Largest reprojection error of a triangulated point, in pixels", 0.1, 50,
@@ -320,8 +361,8 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> int& { return s.daemon.height; }),
       realOption("daemon.fps", "Live camera: requested frame rate", 1, 240,
                 [](Settings& s) -> double& { return s.daemon.fps; }),
-      choiceOption("daemon.replay_mode", "Replayed source: live (paced like the recording, the freshest frame wins) or step (every frame in order, read only while capturing or diminishing; for tests and demos)", {"live", "step"},
-                [](Settings& s) -> std::string& { return s.daemon.replay_mode; }),
+      enumOption<ReplayMode>("daemon.replay_mode", "Replayed source: live (paced like the recording, the freshest frame wins) or step (every frame in order, read only while capturing or diminishing; for tests and demos)",
+                {{"live", ReplayMode::Live}, {"step", ReplayMode::Step}}, [](Settings& s) -> ReplayMode& { return s.daemon.replay_mode; }),
       flagOption("daemon.replay_loop", "Live replay: start again after the last frame",
                 [](Settings& s) -> bool& { return s.daemon.replay_loop; }),
       textOption("daemon.replay_range", "Replayed source: frames A:B to play (0-based, B exclusive, may be empty; empty: all)",
@@ -342,16 +383,16 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> int& { return s.daemon.long_press_ms; }),
       intOption("daemon.debounce_ms", "Button debounce time, in milliseconds", 0, 1000,
                 [](Settings& s) -> int& { return s.daemon.debounce_ms; }),
-      choiceOption("daemon.a_short", "Action of a short press of button A", {"capture-toggle", "capture-cancel", "diminish-toggle", "roi-centre", "roi-clear", "snapshot", "calibrate-toggle", "none"},
-                [](Settings& s) -> std::string& { return s.daemon.a_short; }),
-      choiceOption("daemon.a_long", "Action of a long press of button A", {"capture-toggle", "capture-cancel", "diminish-toggle", "roi-centre", "roi-clear", "snapshot", "calibrate-toggle", "none"},
-                [](Settings& s) -> std::string& { return s.daemon.a_long; }),
-      choiceOption("daemon.b_short", "Action of a short press of button B", {"capture-toggle", "capture-cancel", "diminish-toggle", "roi-centre", "roi-clear", "snapshot", "calibrate-toggle", "none"},
-                [](Settings& s) -> std::string& { return s.daemon.b_short; }),
-      choiceOption("daemon.b_long", "Action of a long press of button B", {"capture-toggle", "capture-cancel", "diminish-toggle", "roi-centre", "roi-clear", "snapshot", "calibrate-toggle", "none"},
-                [](Settings& s) -> std::string& { return s.daemon.b_long; }),
-      choiceOption("daemon.ab_long", "Action when buttons A and B are held together (their long presses within 400 ms)", {"capture-toggle", "capture-cancel", "diminish-toggle", "roi-centre", "roi-clear", "snapshot", "calibrate-toggle", "none"},
-                [](Settings& s) -> std::string& { return s.daemon.ab_long; }),
+      buttonOption("daemon.a_short", "Action of a short press of button A",
+                [](Settings& s) -> ButtonAction& { return s.daemon.a_short; }),
+      buttonOption("daemon.a_long", "Action of a long press of button A",
+                [](Settings& s) -> ButtonAction& { return s.daemon.a_long; }),
+      buttonOption("daemon.b_short", "Action of a short press of button B",
+                [](Settings& s) -> ButtonAction& { return s.daemon.b_short; }),
+      buttonOption("daemon.b_long", "Action of a long press of button B",
+                [](Settings& s) -> ButtonAction& { return s.daemon.b_long; }),
+      buttonOption("daemon.ab_long", "Action when buttons A and B are held together (their long presses within 400 ms)",
+                [](Settings& s) -> ButtonAction& { return s.daemon.ab_long; }),
       textOption("daemon.calibration_pattern", "Board a calibration started by a button looks for: KIND:COLUMNSxROWS:SPACING_MM (chessboard, charuco, circles, acircles)",
                 [](Settings& s) -> std::string& { return s.daemon.calibration_pattern; }),
       intOption("daemon.roi_radius_px", "ROI placed by a button or without a size: radius at its depth, in pixels", 2, 4096,
@@ -412,6 +453,14 @@ void applyTable(Settings& settings, const toml::table& root, const std::string& 
 
 }  // namespace
 
+const char* toString(ButtonAction action) {
+  for (const auto& [name, value] : buttonActionNames())
+    if (value == action) return name;
+  return "?";
+}
+
+const char* toString(ReplayMode mode) { return mode == ReplayMode::Step ? "step" : "live"; }
+
 SettingsError::SettingsError(std::vector<std::string> problems)
     : std::runtime_error([&] {
         std::string all = "invalid configuration:";
@@ -453,6 +502,12 @@ Settings loadSettings(const std::string& path, const std::vector<std::string>& o
   }
   if (!problems.empty()) throw SettingsError(std::move(problems));
   return settings;
+}
+
+std::optional<std::string> printOption(const Settings& settings, const std::string& key) {
+  const Option* option = findOption(key);
+  if (!option) return std::nullopt;
+  return option->show(settings);
 }
 
 std::string printSettings(const Settings& settings) {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -68,6 +69,17 @@ struct DiminishConfig {
   int stale_frames = 10;
 };
 
+// What a button press does (docs/daemon.md, Buttons); named in the configuration, compared as this.
+enum class ButtonAction { CaptureToggle, CaptureCancel, DiminishToggle, RoiCentre, RoiClear, Snapshot, CalibrateToggle, None };
+const char* toString(ButtonAction action);  // "capture-toggle", ...
+
+// How a replayed source plays in the daemon.
+enum class ReplayMode {
+  Live,  // paced like the recording; the freshest frame wins
+  Step,  // every frame in order, read only while capturing or diminishing (tests and demos)
+};
+const char* toString(ReplayMode mode);  // "live", "step"
+
 // [daemon]: diminishd, the appliance daemon (docs/daemon.md).
 struct DaemonConfig {
   std::string socket = "/run/diminish/diminishd.sock";  // the control socket (docs/protocol.md)
@@ -80,7 +92,7 @@ struct DaemonConfig {
   std::string intrinsics;          // calibration file `fx fy cx cy [k1 ...]` for a source without one; empty: state_dir/calibration.txt if present
   int width = 640, height = 480;   // live camera request
   double fps = 30;
-  std::string replay_mode = "live";  // live (paced, freshest frame) or step (every frame, only while capturing or diminishing)
+  ReplayMode replay_mode = ReplayMode::Live;
   bool replay_loop = true;         // live replays start again after their last frame
   std::string replay_range;        // "A:B": the frames of a replay to play (B exclusive, may be empty)
   std::string output = "null";     // frame sink spec (hal/output/open_frame_sink.h)
@@ -89,9 +101,9 @@ struct DaemonConfig {
   std::string button_a, button_b, led;  // GPIO line names or offsets; empty: none
   int long_press_ms = 1000;
   int debounce_ms = 30;
-  std::string a_short = "capture-toggle", a_long = "capture-cancel";
-  std::string b_short = "diminish-toggle", b_long = "roi-centre";
-  std::string ab_long = "calibrate-toggle";              // both buttons held together
+  ButtonAction a_short = ButtonAction::CaptureToggle, a_long = ButtonAction::CaptureCancel;
+  ButtonAction b_short = ButtonAction::DiminishToggle, b_long = ButtonAction::RoiCentre;
+  ButtonAction ab_long = ButtonAction::CalibrateToggle;  // both buttons held together
   std::string calibration_pattern = "chessboard:9x6:25";  // the board a button-started calibration looks for
   int roi_radius_px = 40, roi_height_px = 80;  // an ROI placed by button or `roi place` without a size
 };
@@ -131,5 +143,7 @@ Settings loadSettings(const std::string& path, const std::vector<std::string>& o
 
 // The effective settings as TOML, each option preceded by its documentation.
 std::string printSettings(const Settings& settings);
+// One option's value as TOML ("16", "\"null\""); nullopt when `key` ("section.name") is no option.
+std::optional<std::string> printOption(const Settings& settings, const std::string& key);
 
 }  // namespace diminish

@@ -1,4 +1,7 @@
-// diminishd: the state machine and the commands, on the event loop (docs/daemon.md).
+// diminishd: the state machine and the commands, on the event loop (docs/daemon.md). One class,
+// in files by concern: daemon.cpp (states, degraded conditions, status, engine reports),
+// commands.cpp (the command table's handlers), calibration.cpp, buttons.cpp (buttons, LED) and
+// wiring.cpp (run(): the socket, the engine, the timers).
 //
 //   idle --capture start--> capturing --capture stop / end of a step replay--> building --> ready
 //   ready --diminish on--> diminishing --diminish off--> ready;  capturing --capture cancel--> idle|ready
@@ -20,6 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "command_table.h"
 #include "control_server.h"
 #include "diminish/roi.h"
 #include "engine.h"
@@ -40,6 +44,12 @@ sigset_t blockDaemonSignals();
 
 enum class Mode { Idle, Capturing, Building, Ready, Diminishing, Calibrating };
 const char* toString(Mode mode);
+
+// Conditions in force beside the state (status.degraded), named once here.
+enum class Condition { NoCamera, TrackingLost, GpuUnavailable, StorageError, OutputError };
+const char* toString(Condition condition);  // "no-camera", "tracking-lost", ...
+
+void logLine(const std::string& line);  // one line to stderr (the journal under systemd), "diminishd: " first
 
 class Daemon final : public EngineListener {
  public:
@@ -63,8 +73,16 @@ class Daemon final : public EngineListener {
   void onOutputError(const std::string& message) override;
   void onCalibrationProgress(const calib::CalibrationProgress& progress) override;
 
+  // Why a step replay processes nothing more, said wherever that shows (status, diminish on, roi place).
+  static constexpr const char* kSourceEnded =
+      "the replayed source has ended: no frames to process (`diminishctl replay [A:B]` plays it again)";
+
   void handleRequest(uint64_t client, const Peer& peer, const nlohmann::json& id, const nlohmann::json& request);
-  void dispatch(const std::string& cmd, const nlohmann::json& request, Reply reply, uint64_t client);
+  void dispatch(Command command, const nlohmann::json& request, Reply reply, uint64_t client);
+  void setRoisFromRequest(const nlohmann::json& request, Reply reply);
+  void adjustRoi(const nlohmann::json& request, Reply reply);
+  void listModels(Reply reply);
+  void getConfig(const std::string& key, Reply reply);
 
   // Actions (shared by the socket and the buttons).
   void startCapture(Reply reply);
@@ -79,10 +97,10 @@ class Daemon final : public EngineListener {
   void modelInfo(const std::string& name, Reply reply);
   void calibrate(const nlohmann::json& request, Reply reply);
   void replaySource(const std::string& range, Reply reply);
-  void runAction(const std::string& action);
+  void runAction(ButtonAction action);
 
   void setMode(Mode mode);
-  void setDegraded(const std::string& condition, bool active, const std::string& reason = {});
+  void setDegraded(Condition condition, bool active, const std::string& reason = {});
   void useModel(std::shared_ptr<const TexturedModel> model, const std::string& name);
   std::vector<CylinderRoi> usableRois(const std::vector<CylinderRoi>& rois, const std::string& from) const;
   void setRois(std::vector<CylinderRoi> rois);
@@ -91,7 +109,7 @@ class Daemon final : public EngineListener {
   nlohmann::json status() const;
   void event(nlohmann::json event);
   void onButtons();
-  std::string pressButton(const std::string& button, bool long_press);  // runs its configured action; returns it
+  ButtonAction pressButton(const std::string& button, bool long_press);  // runs its configured action; returns it
   void tick();
   void openButtons();
   void runPendingLongPress();
@@ -111,7 +129,7 @@ class Daemon final : public EngineListener {
   std::optional<PendingLongPress> pending_long_;
 
   Mode mode_ = Mode::Idle;
-  std::map<std::string, std::string> degraded_;  // condition -> reason
+  std::map<Condition, std::string> degraded_;    // condition -> reason
   std::shared_ptr<const TexturedModel> model_;
   std::string model_name_;                       // empty: none, or built and not saved yet
   std::vector<CylinderRoi> rois_;

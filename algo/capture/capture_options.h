@@ -6,6 +6,11 @@
 
 namespace diminish {
 
+enum class EssentialSolver {
+  FivePoint,   // Nister's, through OpenCV
+  EightPoint,  // the paper's: Hartley-normalised eight-point in our own RANSAC loop
+};
+
 struct CaptureOptions {
   // ---- Corners and Lucas-Kanade tracking (3.1) ----
   int max_corners = 500;               // Harris corners detected in a frame
@@ -23,7 +28,7 @@ struct CaptureOptions {
   double still_corner_px = 0.5;        // a corner that moved less than this has not moved
   double max_still_fraction = 0.2;     // more corners than this unmoved: the camera is still
   int max_bootstrap_frames = 45;       // frames one initial frame is given before retrying
-  std::string essential_solver = "five-point";  // or "eight-point" (the paper's)
+  EssentialSolver essential_solver = EssentialSolver::FivePoint;
   double essential_threshold_px = 1.0;  // RANSAC inlier distance to the epipolar line
   double max_reprojection_px = 2.0;     // culling of triangulated points
   int min_points = 50;                  // triangulated points a bootstrap needs

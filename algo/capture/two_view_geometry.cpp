@@ -103,12 +103,12 @@ double triangulationAngle(const Eigen::Vector3d& point, const Eigen::Vector3d& a
 
 std::optional<Eigen::Matrix3d> estimateEssential(const std::vector<cv::Point2f>& first,
                                                  const std::vector<cv::Point2f>& second, const cv::Matx33d& k,
-                                                 const std::string& solver, double threshold_px,
+                                                 EssentialSolver solver, double threshold_px,
                                                  std::vector<uchar>& inliers, unsigned seed) {
   inliers.assign(first.size(), 0);
   if (first.size() < 8 || first.size() != second.size()) return std::nullopt;
   const double focal = 0.5 * (k(0, 0) + k(1, 1));
-  if (solver == "eight-point") {
+  if (solver == EssentialSolver::EightPoint) {
     std::vector<Eigen::Vector3d> a(first.size()), b(first.size());
     for (size_t i = 0; i < first.size(); ++i) {
       a[i] << toNormalised(k, first[i]), 1;
@@ -116,7 +116,6 @@ std::optional<Eigen::Matrix3d> estimateEssential(const std::vector<cv::Point2f>&
     }
     return eightPointRansac(a, b, threshold_px / focal, inliers, seed);
   }
-  if (solver != "five-point") return std::nullopt;
   cv::setRNGSeed(int(seed));
   cv::Mat mask;
   const cv::Mat e = cv::findEssentialMat(first, second, cv::Mat(k), cv::RANSAC, 0.999, threshold_px, mask);

@@ -9,16 +9,17 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "capture/capture_options.h"
 #include "core/pose.h"
 
 namespace diminish {
 
-// Essential matrix by RANSAC: "five-point" (Nister, OpenCV) or "eight-point" (the paper's:
+// Essential matrix by RANSAC: five-point (Nister, OpenCV) or eight-point (the paper's:
 // Hartley-normalised eight-point inside our own RANSAC loop, projected onto the essential
 // manifold). `inliers[i]` = 1 for points within `threshold_px` (Sampson distance).
 std::optional<Eigen::Matrix3d> estimateEssential(const std::vector<cv::Point2f>& first,
                                                  const std::vector<cv::Point2f>& second, const cv::Matx33d& k,
-                                                 const std::string& solver, double threshold_px,
+                                                 EssentialSolver solver, double threshold_px,
                                                  std::vector<uchar>& inliers, unsigned seed = 1);
 
 // The one of E's four decompositions that puts the most inliers in front of both cameras.

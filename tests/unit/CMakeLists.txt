@@ -52,3 +52,6 @@ target_compile_definitions(test_hal_io PRIVATE DIMINISH_DATASET_FIXTURES="${PROJ
 add_dependencies(test_hal_io diminish)
 # hal/output/kms and hal/camera/libcamera without devices: spec parsing and errors (vkms, vimc under tests/hil).
 diminish_add_test(test_hal_kms_libcamera SOURCES hal/test_kms_libcamera.cpp LABELS unit)
+# daemon/command_table: the one list of commands, checked against docs/protocol.md.
+diminish_add_test(test_command_table SOURCES daemon/test_command_table.cpp LABELS unit)
+target_link_libraries(test_command_table PRIVATE diminish_protocol)

@@ -12,10 +12,12 @@
 #include <algorithm>
 #include <chrono>
 #include <functional>
+#include <cerrno>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -25,7 +27,13 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "command_table.h"
+
 using nlohmann::json;
+using diminish::daemon::CommandField;
+using diminish::daemon::CommandSpec;
+using diminish::daemon::FieldType;
+using diminish::daemon::commandTable;
 
 namespace {
 
@@ -186,6 +194,48 @@ int waitFor(const std::string& socket_path, const std::string& states, double ti
   }
 }
 
+// The --option of a field: its own name with dashes, unless the table gives another.
+std::string cliName(const CommandField& f) {
+  if (!f.cli_name.empty()) return f.cli_name;
+  std::string name = f.name;
+  std::replace(name.begin(), name.end(), '_', '-');
+  return name;
+}
+
+// A field's text from the command line as the JSON the daemon expects.
+json fieldValue(const CommandField& f, const std::string& text) {
+  const std::string what = "--" + cliName(f);
+  switch (f.type) {
+    case FieldType::String: return text;
+    case FieldType::Number: return numbers(text, 1, f.positional ? f.name : what)[0];
+    case FieldType::Integer: {
+      char* end = nullptr;
+      errno = 0;
+      const long long v = std::strtoll(text.c_str(), &end, 10);
+      if (text.empty() || *end != '\0' || errno == ERANGE) throw Failure{2, what + ": '" + text + "' is not an integer"};
+      return v;
+    }
+    case FieldType::Vector3: return numbers(text, 3, what);
+    case FieldType::Json:
+      try {
+        return json::parse(text);
+      } catch (const json::exception& e) {
+        throw Failure{2, what + ": " + e.what()};
+      }
+    case FieldType::Flag: return true;
+  }
+  return text;
+}
+
+std::string groupHelp(const std::string& word) {
+  if (word == "capture") return "Pre-observation: start, stop (build the model), cancel (discard)";
+  if (word == "model") return "Models in the daemon's state directory";
+  if (word == "diminish") return "Diminish mode on or off";
+  if (word == "roi") return "Regions of interest (cylinders in model coordinates)";
+  if (word == "config") return "The daemon's effective configuration";
+  return word;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -203,137 +253,52 @@ int main(int argc, char** argv) {
   json request;
   std::string wait_states;
   int event_count = -1;
-  const auto simple = [&](CLI::App* parent, const std::string& name, const std::string& cmd, const std::string& help) {
-    CLI::App* sub = parent->add_subcommand(name, help);
-    sub->callback([&request, cmd] { request = {{"cmd", cmd}}; });
-    return sub;
-  };
-  simple(&app, "status", "status", "The daemon's state, degraded conditions, model, ROIs, camera");
-  simple(&app, "version", "version", "The daemon's version and protocol");
-
-  CLI::App* capture = app.add_subcommand("capture", "Pre-observation: start, stop (build the model), cancel (discard)");
-  capture->require_subcommand(1);
-  simple(capture, "start", "capture.start", "Start capturing (the camera should move around the scene)");
-  simple(capture, "stop", "capture.stop", "Stop and build the model (waits for it)");
-  simple(capture, "cancel", "capture.cancel", "Discard the capture in progress");
-
-  CLI::App* model = app.add_subcommand("model", "Models in the daemon's state directory");
-  model->require_subcommand(1);
-  static std::string model_name;
-  for (const auto& [name, cmd, help] : {std::tuple{"save", "model.save", "Save the current model (and its ROIs) under NAME"},
-                                        std::tuple{"load", "model.load", "Load the model NAME"},
-                                        std::tuple{"delete", "model.delete", "Delete the model NAME"}}) {
-    CLI::App* sub = model->add_subcommand(name, help);
-    sub->add_option("name", model_name, "Model name (letters, digits, . _ -)")->required();
-    const std::string command = cmd;
-    sub->callback([&request, command] { request = {{"cmd", command}, {"name", model_name}}; });
-  }
-  simple(model, "list", "model.list", "The stored models");
-  {
-    CLI::App* info = model->add_subcommand("info", "About a stored model (default: the active one)");
-    info->add_option("name", model_name, "Model name");
-    info->callback([&request] {
-      request = {{"cmd", "model.info"}};
-      if (!model_name.empty()) request["name"] = model_name;
-    });
-  }
-
-  CLI::App* diminish = app.add_subcommand("diminish", "Diminish mode on or off");
-  diminish->require_subcommand(1);
-  simple(diminish, "on", "diminish.on", "Diminish the ROIs (needs a model)");
-  simple(diminish, "off", "diminish.off", "Back to passthrough");
-
-  CLI::App* roi = app.add_subcommand("roi", "Regions of interest (cylinders in model coordinates)");
-  roi->require_subcommand(1);
-  static double px = 0, py = 0, radius_px = 0, height_px = 0, radius = 0, height = 0, radius_delta = 0, height_delta = 0;
-  static bool append = false;
-  static int index = 0;
-  static std::string base, axis, move, tilt, rois_json;
-  {
-    CLI::App* place = roi->add_subcommand("place", "An ROI standing on the surface under pixel X Y of the output");
-    place->add_option("x", px, "Pixel column")->required();
-    place->add_option("y", py, "Pixel row")->required();
-    place->add_option("--radius", radius_px, "Radius in pixels at its depth (default: the daemon's)");
-    place->add_option("--height", height_px, "Height in pixels at its depth (default: the daemon's)");
-    place->add_flag("--append", append, "Add to the ROIs instead of replacing them");
-    place->callback([&request] {
-      request = {{"cmd", "roi.place"}, {"x", px}, {"y", py}, {"append", append}};
-      if (radius_px > 0) request["radius_px"] = radius_px;
-      if (height_px > 0) request["height_px"] = height_px;
-    });
-    CLI::App* set = roi->add_subcommand("set", "An ROI in model coordinates (or a JSON list with --rois)");
-    set->add_option("--base", base, "X,Y,Z: centre of its base");
-    set->add_option("--axis", axis, "X,Y,Z: its axis (default: the model's up)");
-    set->add_option("--radius", radius, "Radius (model units)");
-    set->add_option("--height", height, "Height (model units)");
-    set->add_option("--rois", rois_json, "A JSON array of {base, axis, radius, height}");
-    set->add_flag("--append", append, "Add to the ROIs instead of replacing them");
-    set->callback([&request] {
-      request = {{"cmd", "roi.set"}, {"append", append}};
-      if (!rois_json.empty()) {
-        try {
-          request["rois"] = json::parse(rois_json);
-        } catch (const json::exception& e) {
-          throw Failure{2, std::string("--rois: ") + e.what()};
-        }
-        return;
+  // Every daemon command, from the daemon's command table: its words, fields and help.
+  std::map<std::string, CLI::App*> commands;  // by command name
+  std::map<std::string, std::string> values;   // "command/field" -> the text given
+  std::map<std::string, bool> flags;
+  std::map<std::string, CLI::App*> groups;  // "capture", "model", ...
+  for (const CommandSpec& spec : commandTable()) {
+    CLI::App* parent = &app;
+    std::vector<std::string> words;
+    std::stringstream cli(spec.cli);
+    for (std::string word; cli >> word;) words.push_back(word);
+    for (size_t i = 0; i + 1 < words.size(); ++i) {
+      CLI::App*& group = groups[words[i]];
+      if (!group) {
+        group = parent->add_subcommand(words[i], groupHelp(words[i]));
+        group->require_subcommand(1);
       }
-      if (base.empty()) throw Failure{2, "roi set needs --base, --radius and --height (or --rois)"};
-      json one = {{"base", numbers(base, 3, "--base")}, {"radius", radius}, {"height", height}};
-      if (!axis.empty()) one["axis"] = numbers(axis, 3, "--axis");
-      request["roi"] = one;
+      parent = group;
+    }
+    CLI::App* sub = parent->add_subcommand(words.back(), spec.help);
+    commands[spec.name] = sub;
+    for (const CommandField& f : spec.fields) {
+      const std::string key = spec.name + "/" + f.name;
+      const std::string help = f.help + (f.type == FieldType::Vector3 ? " (X,Y,Z)" : f.type == FieldType::Json ? " (JSON)" : "");
+      if (f.type == FieldType::Flag) {
+        sub->add_flag("--" + cliName(f), flags[key], help);
+      } else if (f.positional) {
+        CLI::Option* o = sub->add_option(f.name, values[key], help);
+        if (f.required) o->required();
+      } else {
+        sub->add_option("--" + cliName(f), values[key], help);
+      }
+    }
+    sub->callback([&request, &values, &flags, &spec] {
+      request = {{"cmd", spec.name}};
+      for (const CommandField& f : spec.fields) {
+        const std::string key = spec.name + "/" + f.name;
+        if (f.type == FieldType::Flag) {
+          if (flags[key]) request[f.name] = true;
+        } else if (!values[key].empty()) {
+          request[f.name] = fieldValue(f, values[key]);
+        }
+      }
     });
-    CLI::App* adjust = roi->add_subcommand("adjust", "Move, resize or tilt an ROI");
-    adjust->add_option("--index", index, "Which ROI (default 0)");
-    adjust->add_option("--move", move, "X,Y,Z added to the base (model units)");
-    adjust->add_option("--radius-delta", radius_delta, "Added to the radius");
-    adjust->add_option("--height-delta", height_delta, "Added to the height");
-    adjust->add_option("--tilt", tilt, "X,Y,Z rotation vector applied to the axis (radians)");
-    adjust->callback([&request] {
-      request = {{"cmd", "roi.adjust"}, {"index", index}, {"radius_delta", radius_delta}, {"height_delta", height_delta}};
-      if (!move.empty()) request["move"] = numbers(move, 3, "--move");
-      if (!tilt.empty()) request["tilt"] = numbers(tilt, 3, "--tilt");
-    });
-    simple(roi, "clear", "roi.clear", "Remove every ROI");
   }
-
-  static std::string snapshot_name;
-  CLI::App* snapshot = app.add_subcommand("snapshot", "Write the current input and output frames into the state directory");
-  snapshot->add_option("name", snapshot_name, "Snapshot name (default: snapshot-<UTC time>)");
-  snapshot->callback([&request] {
-    request = {{"cmd", "snapshot"}};
-    if (!snapshot_name.empty()) request["name"] = snapshot_name;
-  });
-
-  static std::string calibrate_action = "start";
-  CLI::App* calibrate = app.add_subcommand("calibrate", "Camera calibration from a pattern (start, stop, cancel, status)");
-  calibrate->add_option("action", calibrate_action, "start, stop, cancel or status")->capture_default_str();
-  static std::string pattern;
-  calibrate->add_option("--pattern", pattern, "Pattern spec, e.g. chessboard:9x6:25 (default: the daemon's)");
-  calibrate->callback([&request] {
-    request = {{"cmd", "calibrate"}, {"action", calibrate_action}};
-    if (!pattern.empty()) request["pattern"] = pattern;
-  });
-
-  static std::string button_name, button_press = "short";
-  CLI::App* button = app.add_subcommand("button", "Act as if a kiosk button was pressed (runs its configured action)");
-  button->add_option("button", button_name, "a, b, or ab (both held together: always long)")->required();
-  button->add_option("press", button_press, "short or long")->capture_default_str();
-  button->callback([&request] { request = {{"cmd", "button.press"}, {"button", button_name}, {"press", button_press}}; });
-
-  CLI::App* config = app.add_subcommand("config", "The daemon's effective configuration");
-  config->require_subcommand(1);
-  static std::string config_key;
-  CLI::App* get = config->add_subcommand("get", "All of it (TOML), or one option section.key");
-  get->add_option("key", config_key, "section.key");
-  get->callback([&request] {
-    request = {{"cmd", "config.get"}};
-    if (!config_key.empty()) request["key"] = config_key;
-  });
-
-  CLI::App* subscribe = app.add_subcommand("subscribe", "Print the daemon's events as they come (one JSON object a line)");
-  subscribe->add_option("-n,--count", event_count, "Stop after this many events");
-  subscribe->callback([&request] { request = {{"cmd", "subscribe"}}; });
+  commands.at("subscribe")->add_option("-n,--count", event_count, "Stop after this many events");
+  CLI::App* subscribe = commands.at("subscribe");
 
   CLI::App* wait = app.add_subcommand("wait", "Wait for the daemon to come up and reach one of these states (polls status)");
   wait->add_option("states", wait_states,
@@ -341,14 +306,6 @@ int main(int argc, char** argv) {
                    "the replayed source has played its last frame")
       ->required();
   wait->callback([&request] { request = {{"cmd", "status"}}; });
-
-  static std::string replay_range;
-  CLI::App* replay = app.add_subcommand("replay", "Play a replayed source again, on frames A:B (default: daemon.replay_range)");
-  replay->add_option("range", replay_range, "A:B, 0-based frame indices, B exclusive (either may be empty)");
-  replay->callback([&request] {
-    request = {{"cmd", "source.replay"}};
-    if (!replay_range.empty()) request["range"] = replay_range;
-  });
 
   static std::string raw;
   CLI::App* send = app.add_subcommand("send", "Send one raw JSON request and print the whole reply");

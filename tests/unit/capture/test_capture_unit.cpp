@@ -35,7 +35,7 @@ std::vector<Eigen::Vector3d> randomPoints(size_t n, unsigned seed) {
 
 }  // namespace
 
-class EssentialSolvers : public ::testing::TestWithParam<std::string> {};
+class EssentialSolvers : public ::testing::TestWithParam<EssentialSolver> {};
 
 TEST_P(EssentialSolvers, RecoverTheRelativePoseWithOutliers) {
   const auto points = randomPoints(300, 3);
@@ -66,13 +66,7 @@ TEST_P(EssentialSolvers, RecoverTheRelativePoseWithOutliers) {
   EXPECT_LE(outliers_accepted, 3u);
 }
 
-INSTANTIATE_TEST_SUITE_P(Capture, EssentialSolvers, ::testing::Values("five-point", "eight-point"));
-
-TEST(EssentialSolvers, UnknownSolverIsRefused) {
-  std::vector<cv::Point2f> p(20, cv::Point2f(1, 1));
-  std::vector<uchar> inliers;
-  EXPECT_FALSE(estimateEssential(p, p, kCamera.cameraMatrix(), "seven-point", 1.0, inliers).has_value());
-}
+INSTANTIATE_TEST_SUITE_P(Capture, EssentialSolvers, ::testing::Values(EssentialSolver::FivePoint, EssentialSolver::EightPoint));
 
 TEST(MeshBuilder, DelaunayOfAGridKeepsEveryCellAndOrientsCounterClockwise) {
   std::vector<Eigen::Vector3f> v;
