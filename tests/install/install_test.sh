@@ -143,7 +143,11 @@ stop_process() {
     kill -0 "$pid" 2>/dev/null || break
     sleep 0.1
   done
-  if kill -0 "$pid" 2>/dev/null && [ "$(ps -o stat= -p "$pid" 2>/dev/null | cut -c1)" != Z ]; then
+  # One look at the state: between a `kill -0` and a `ps` the shell may reap the exited child, and
+  # an empty state then read as "still running" (a clean exit reported as hung).
+  local state
+  state="$(ps -o stat= -p "$pid" 2>/dev/null | cut -c1)"
+  if [ -n "$state" ] && [ "$state" != Z ]; then
     kill -KILL "$pid" 2>/dev/null || true
     wait "$pid" 2>/dev/null || true
     stopped="hung"
