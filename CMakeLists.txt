@@ -28,7 +28,12 @@ find_package(Threads REQUIRED)
 
 include(cmake/Backends.cmake)
 
-configure_file(cmake/build_config.h.in ${CMAKE_BINARY_DIR}/generated/diminish/build_config.h @ONLY)
+# One include root for every target: the repository, so that an include names the file's own path
+# ("algo/render/ibr_renderer.h", "hal/camera/camera_source.h"), and the build folder for the
+# generated headers ("generated/build_config.h").
+include_directories(${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+
+configure_file(cmake/build_config.h.in ${CMAKE_BINARY_DIR}/generated/build_config.h @ONLY)
 
 enable_testing()
 find_package(GTest REQUIRED)

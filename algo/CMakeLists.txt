@@ -10,7 +10,6 @@ add_library(diminish_algo STATIC
   model/model_store.cpp
   model/model_export.cpp
 )
-target_include_directories(diminish_algo PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(diminish_algo PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE PkgConfig::SQLITE3 Threads::Threads)
 target_include_directories(diminish_algo SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
@@ -26,7 +25,6 @@ add_library(diminish_capture STATIC
   capture/capture_session.cpp
   capture/bundle_adjustment.cpp
   capture/offline_build.cpp
-  eval/trajectory.cpp
 )
 target_link_libraries(diminish_capture PUBLIC diminish_algo PRIVATE Ceres::ceres)
 
@@ -46,39 +44,33 @@ add_library(diminish_render STATIC
 )
 target_link_libraries(diminish_render PUBLIC diminish_algo PkgConfig::GLESV2 Threads::Threads)
 
-# ---- Diminish mode (paper sections 4 and 5), algo/diminish/: relocalization and tracking by
-# synthesis, ROI cylinders and compositing, photometric registration, and the loop that joins them;
-# algo/eval/: what `diminish eval` scores the loop with (occluders, simulated lighting, metrics). ----
+# ---- Diminish mode (paper sections 4 and 5), algo/diminish/: geometric registration (4.1:
+# relocalization against the keyframes, tracking by synthesis, the CPU mesh z-buffer it needs),
+# ROI cylinders and the scene's up axis, region blending across the border (4.2), photometric
+# registration (5), and the loop that joins them (diminish_pipeline.h). ----
+add_library(diminish_dr STATIC
+  diminish/mesh_depth.cpp
+  diminish/synthesis_tracker.cpp
+  diminish/relocalizer.cpp
+  diminish/scene_up.cpp
+  diminish/roi.cpp
+  diminish/compositor.cpp
+  diminish/photometric_registration.cpp
+  diminish/diminish_pipeline.cpp
+)
+target_link_libraries(diminish_dr PUBLIC diminish_capture diminish_render)
+
+# ---- algo/eval/: what `diminish eval` scores with: trajectory alignment and ATE, occluders (a
+# box stood on the scene's plane where the mesh covers it, through diminish_dr), simulated
+# lighting, metrics. ----
 add_library(diminish_eval STATIC
+  eval/trajectory.cpp
   eval/occluder.cpp
   eval/box_placement.cpp
   eval/lighting.cpp
   eval/dr_metrics.cpp
 )
-# box_placement.cpp stands the box on the scene's plane (diminish_roi) where the mesh covers it
-# (the CPU z-buffer of diminish_tracking).
-target_link_libraries(diminish_eval PUBLIC diminish_algo opencv_photo PRIVATE diminish_roi diminish_tracking)
-
-# Geometric registration (paper 4.1): tracking by synthesis against the IBR image and depth of
-# the previous pose, relocalization against the keyframes, and the CPU mesh z-buffer it needs.
-add_library(diminish_tracking STATIC
-  diminish/mesh_depth.cpp
-  diminish/synthesis_tracker.cpp
-  diminish/relocalizer.cpp
-)
-target_link_libraries(diminish_tracking PUBLIC diminish_capture diminish_render)
-# The loop of diminish mode (algo/diminish/diminish_pipeline.h).
-add_library(diminish_dr STATIC diminish/diminish_pipeline.cpp)
-target_link_libraries(diminish_dr PUBLIC diminish_tracking diminish_roi diminish_render)
-# ROI cylinders and the scene's up axis, region blending across the border (paper 4.2) and
-# photometric registration (paper 5).
-add_library(diminish_roi STATIC
-  diminish/scene_up.cpp
-  diminish/roi.cpp
-  diminish/compositor.cpp
-  diminish/photometric_registration.cpp
-)
-target_link_libraries(diminish_roi PUBLIC diminish_algo)
+target_link_libraries(diminish_eval PUBLIC diminish_algo opencv_photo PRIVATE diminish_dr)
 
 # ---- Camera calibration, algo/calib/ (docs/calibration.md): board detection (chessboard, ChArUco,
 # circle grids), view selection, calibrateCamera with a quality report, the calibration store. ----

@@ -1,11 +1,11 @@
-#include "option_mapping.h"
+#include "config/option_mapping.h"
 
 #include <filesystem>
 #include <stdexcept>
 
-#include "core/atomic_file.h"
-#include "diminish/build_config.h"
-#include "model/model_store.h"
+#include "algo/core/atomic_file.h"
+#include "algo/model/model_store.h"
+#include "generated/build_config.h"
 
 namespace diminish {
 
@@ -16,14 +16,14 @@ RenderSettings renderSettingsFrom(const RenderConfig& c) {
   s.weights.beta = static_cast<float>(c.beta);
   s.weights.gamma = static_cast<float>(c.gamma);
   s.weights.v_min = static_cast<float>(c.v_min);
-  s.weights.weighting = c.weighting == "paper" ? Weighting::Paper : Weighting::Relative;
-  s.blend = c.blend == "fans" ? BlendMode::Fans : BlendMode::SinglePass;
+  s.weights.weighting = c.weighting;
+  s.blend = c.blend;
   s.visibility = c.visibility;
   s.visibility_tolerance = static_cast<float>(c.visibility_tolerance);
   s.visibility_downscale = c.visibility_downscale;
   s.texture_budget_bytes = static_cast<size_t>(c.texture_budget_mib) << 20;
   s.texture_downscale = c.texture_downscale;
-  s.nearest_texels = c.texture_filter == "nearest";
+  s.nearest_texels = c.nearest_texels;
   s.max_uploads_per_frame = c.max_uploads_per_frame;
   s.readback_downscale = c.readback_downscale;
   s.readback_pbo = c.readback_pbo;

@@ -6,11 +6,11 @@
 #include <memory>
 #include <string>
 
-#include "diminish/diminish_pipeline.h"
-#include "gpu/gpu_context.h"
-#include "model/textured_model.h"
-#include "render/ibr_renderer.h"
-#include "settings.h"
+#include "algo/diminish/diminish_pipeline.h"
+#include "algo/model/textured_model.h"
+#include "algo/render/ibr_renderer.h"
+#include "config/settings.h"
+#include "hal/gpu/gpu_context.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "settings.h"
+#include "config/settings.h"
 
 #include <algorithm>
 #include <functional>
@@ -283,10 +283,10 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> double& { return s.render.gamma; }),
       realOption("render.v_min", "Blending weight, equation (3): floor of the field-of-view term", 0, 1,
                 [](Settings& s) -> double& { return s.render.v_min; }),
-      choiceOption("render.weighting", "Blending weights of a fan's k cameras: relative (to the best camera left out, favouring one at the current place; beyond the paper) or paper (equation (4) renormalised)",
-                                     {"relative", "paper"}, [](Settings& s) -> std::string& { return s.render.weighting; }),
-      choiceOption("render.blend", "How fans are blended: fans (the paper's per-fan passes, alpha-composited) or single-pass (the same image in one pass)",
-                                     {"fans", "single-pass"}, [](Settings& s) -> std::string& { return s.render.blend; }),
+      enumOption<Weighting>("render.weighting", "Blending weights of a fan's k cameras: relative (to the best camera left out, favouring one at the current place; beyond the paper) or paper (equation (4) renormalised)",
+                {{"relative", Weighting::Relative}, {"paper", Weighting::Paper}}, [](Settings& s) -> Weighting& { return s.render.weighting; }),
+      enumOption<BlendMode>("render.blend", "How fans are blended: fans (the paper's per-fan passes, alpha-composited) or single-pass (the same image in one pass)",
+                {{"fans", BlendMode::Fans}, {"single-pass", BlendMode::SinglePass}}, [](Settings& s) -> BlendMode& { return s.render.blend; }),
       flagOption("render.visibility", "Per-keyframe depth test: a camera is dropped where the surface is hidden from it",
                 [](Settings& s) -> bool& { return s.render.visibility; }),
       realOption("render.visibility_tolerance", "Visibility: a point deeper than a keyframe's depth map by this fraction is hidden from it", 0, 1,
@@ -297,8 +297,8 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> int& { return s.render.texture_budget_mib; }),
       intOption("render.texture_downscale", "Keyframe textures are the image size divided by this", 1, 8,
                 [](Settings& s) -> int& { return s.render.texture_downscale; }),
-      choiceOption("render.texture_filter", "How keyframe textures are sampled: linear (bilinear) or nearest (about a third cheaper on llvmpipe)",
-                                     {"linear", "nearest"}, [](Settings& s) -> std::string& { return s.render.texture_filter; }),
+      enumOption<bool>("render.texture_filter", "How keyframe textures are sampled: linear (bilinear) or nearest (about a third cheaper on llvmpipe)",
+                {{"linear", false}, {"nearest", true}}, [](Settings& s) -> bool& { return s.render.nearest_texels; }),
       intOption("render.max_uploads_per_frame", "Keyframe texture layers streamed in per frame at most", 0, 64,
                 [](Settings& s) -> int& { return s.render.max_uploads_per_frame; }),
       intChoiceOption("render.readback_downscale", "IBR colour and depth are read back at the view size divided by this", {1, 2, 4},

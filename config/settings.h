@@ -8,7 +8,9 @@
 #include <string>
 #include <vector>
 
-#include "capture/capture_options.h"  // algo/capture: the [capture] section is its thresholds
+#include "algo/capture/capture_options.h"  // the [capture] section is its thresholds
+#include "algo/render/blend_weights.h"       // Weighting
+#include "algo/render/ibr_renderer.h"        // BlendMode (a GL-free facade)  // algo/capture: the [capture] section is its thresholds
 
 namespace diminish {
 
@@ -35,14 +37,14 @@ struct RenderConfig {
   double beta = 1.0;          // equation (4): weight of the resolution term (2)
   double gamma = 1.0;         // equation (4): scale of the field-of-view term (3)
   double v_min = 0.1;         // equation (3): floor of the field-of-view term
-  std::string weighting = "relative";  // relative (beyond the paper, docs/rendering.md) or paper
-  std::string blend = "single-pass";  // fans (the paper's compositing) or single-pass (same image)
+  Weighting weighting = Weighting::Relative;  // relative (beyond the paper, docs/rendering.md) or paper
+  BlendMode blend = BlendMode::SinglePass;   // fans (the paper's compositing) or single-pass (same image)
   bool visibility = false;    // per-keyframe depth test: drop a camera where the surface is hidden from it
   double visibility_tolerance = 0.02;
   int visibility_downscale = 4;
   int texture_budget_mib = 256;  // keyframe texture layers (sized for a 1 GiB board)
   int texture_downscale = 1;
-  std::string texture_filter = "linear";  // linear (bilinear) or nearest (cheaper on llvmpipe)
+  bool nearest_texels = false;  // texture_filter: linear (bilinear) or nearest (cheaper on llvmpipe)
   int max_uploads_per_frame = 2;
   int readback_downscale = 1;    // 1, 2 or 4 (the paper read back quarter-size images: 2)
   bool readback_pbo = false;     // double-buffered PBOs (one frame of latency; helps real GPUs)

@@ -11,7 +11,6 @@ configure_file(diminishd_build.h.in ${CMAKE_BINARY_DIR}/generated/diminishd_buil
 
 # The command table: plain data that diminishctl shares (tools/diminishctl links it, not the daemon).
 add_library(diminish_protocol STATIC command_table.cpp)
-target_include_directories(diminish_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(diminish_protocol PUBLIC nlohmann_json::nlohmann_json)
 
 add_library(diminish_daemon STATIC
@@ -30,7 +29,6 @@ add_library(diminish_daemon STATIC
 )
 # A command added to the table without its handler is a build error, not a runtime surprise.
 set_source_files_properties(commands.cpp PROPERTIES COMPILE_OPTIONS -Werror=switch)
-target_include_directories(diminish_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(diminish_daemon PUBLIC diminish_protocol diminish_config diminish_config_mapping diminish_dr diminish_capture diminish_calib diminish_hal
   diminish_hal_gpu nlohmann_json::nlohmann_json Threads::Threads)
 if(LIBSYSTEMD_FOUND)

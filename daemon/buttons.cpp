@@ -2,8 +2,8 @@
 // handlers as the socket's commands; the LED shows the state.
 #include <sys/epoll.h>
 
-#include "daemon.h"
-#include "gpio/open_button_source.h"
+#include "daemon/daemon.h"
+#include "hal/gpio/open_button_source.h"
 
 namespace diminish::daemon {
 

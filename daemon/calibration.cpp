@@ -3,11 +3,11 @@
 #include <filesystem>
 #include <sstream>
 
-#include "calib/calibration_store.h"
-#include "core/atomic_file.h"
-#include "daemon.h"
-#include "diminish/build_config.h"
-#include "request_fields.h"
+#include "algo/calib/calibration_store.h"
+#include "algo/core/atomic_file.h"
+#include "daemon/daemon.h"
+#include "daemon/request_fields.h"
+#include "generated/build_config.h"
 
 namespace diminish::daemon {
 

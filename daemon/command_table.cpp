@@ -1,4 +1,4 @@
-#include "command_table.h"
+#include "daemon/command_table.h"
 
 #include <cmath>
 #include <stdexcept>

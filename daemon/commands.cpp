@@ -7,14 +7,14 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "core/atomic_file.h"
-#include "daemon.h"
-#include "diminish/scene_up.h"
-#include "diminish/build_config.h"
-#include "model/model_store.h"
-#include "option_mapping.h"
-#include "protocol_json.h"
-#include "request_fields.h"
+#include "algo/core/atomic_file.h"
+#include "algo/diminish/scene_up.h"
+#include "algo/model/model_store.h"
+#include "config/option_mapping.h"
+#include "daemon/daemon.h"
+#include "daemon/protocol_json.h"
+#include "daemon/request_fields.h"
+#include "generated/build_config.h"
 
 namespace diminish::daemon {
 

@@ -1,4 +1,4 @@
-#include "control_server.h"
+#include "daemon/control_server.h"
 
 #include <cerrno>
 #include <cstring>

@@ -14,7 +14,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "event_loop.h"
+#include "daemon/event_loop.h"
 
 namespace diminish::daemon {
 

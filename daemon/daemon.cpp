@@ -1,11 +1,11 @@
-#include "daemon.h"
+#include "daemon/daemon.h"
 
 #include <iostream>
 
-#include "diminish/build_config.h"
-#include "gpio/button_source.h"
-#include "protocol_json.h"
-#include "systemd_notify.h"
+#include "daemon/protocol_json.h"
+#include "daemon/systemd_notify.h"
+#include "generated/build_config.h"
+#include "hal/gpio/button_source.h"
 
 namespace diminish::daemon {
 

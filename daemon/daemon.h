@@ -23,14 +23,14 @@
 
 #include <nlohmann/json.hpp>
 
-#include "command_table.h"
-#include "control_server.h"
-#include "diminish/roi.h"
-#include "engine.h"
-#include "event_loop.h"
-#include "settings.h"
-#include "state_dir.h"
-#include "worker.h"
+#include "algo/diminish/roi.h"
+#include "config/settings.h"
+#include "daemon/command_table.h"
+#include "daemon/control_server.h"
+#include "daemon/engine.h"
+#include "daemon/event_loop.h"
+#include "daemon/state_dir.h"
+#include "daemon/worker.h"
 
 namespace diminish::hal {
 class ButtonSource;

@@ -1,16 +1,16 @@
-#include "engine.h"
+#include "daemon/engine.h"
 
 #include <condition_variable>
 #include <filesystem>
 
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "gpu/gpu_context.h"
-#include "option_mapping.h"
-#include "output/frame_sink.h"
-#include "camera/open_camera_source.h"
-#include "output/open_frame_sink.h"
+#include "config/option_mapping.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/open_camera_source.h"
+#include "hal/gpu/gpu_context.h"
+#include "hal/output/frame_sink.h"
+#include "hal/output/open_frame_sink.h"
 
 namespace diminish::daemon {
 

@@ -20,16 +20,16 @@
 
 #include <opencv2/core.hpp>
 
-#include "camera/camera_source.h"
-#include "camera/open_camera_source.h"
-#include "core/frame_range.h"
-#include "calib/calibration_session.h"
-#include "camera/replay/open_replay_source.h"
-#include "capture/capture_session.h"
-#include "diminish/diminish_pipeline.h"
-#include "event_loop.h"
-#include "frame_slot.h"
-#include "settings.h"
+#include "algo/calib/calibration_session.h"
+#include "algo/capture/capture_session.h"
+#include "algo/core/frame_range.h"
+#include "algo/diminish/diminish_pipeline.h"
+#include "config/settings.h"
+#include "daemon/event_loop.h"
+#include "daemon/frame_slot.h"
+#include "hal/camera/camera_source.h"
+#include "hal/camera/open_camera_source.h"
+#include "hal/camera/replay/open_replay_source.h"
 
 namespace diminish::hal {
 class FrameSink;

@@ -10,7 +10,7 @@
 #include <mutex>
 #include <utility>
 
-#include "core/image_frame.h"
+#include "algo/core/image_frame.h"
 
 namespace diminish::daemon {
 

@@ -4,10 +4,10 @@
 
 #include <CLI/CLI.hpp>
 
-#include "daemon.h"
-#include "diminish/build_config.h"
-#include "option_checks.h"
-#include "settings.h"
+#include "config/settings.h"
+#include "daemon/daemon.h"
+#include "daemon/option_checks.h"
+#include "generated/build_config.h"
 
 int main(int argc, char** argv) {
   diminish::daemon::blockDaemonSignals();  // before any thread exists (the daemon's worker starts in its constructor)

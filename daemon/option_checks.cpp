@@ -1,8 +1,8 @@
-#include "option_checks.h"
+#include "daemon/option_checks.h"
 
-#include "calib/calibration_pattern.h"
-#include "core/frame_range.h"
-#include "output/open_frame_sink.h"
+#include "algo/calib/calibration_pattern.h"
+#include "algo/core/frame_range.h"
+#include "hal/output/open_frame_sink.h"
 
 namespace diminish::daemon {
 

@@ -5,7 +5,7 @@
 
 #include <vector>
 
-#include "settings.h"
+#include "config/settings.h"
 
 namespace diminish::daemon {
 

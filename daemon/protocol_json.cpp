@@ -1,9 +1,9 @@
-#include "protocol_json.h"
+#include "daemon/protocol_json.h"
 
 #include <cmath>
 #include <stdexcept>
 
-#include "diminish/roi.h"
+#include "algo/diminish/roi.h"
 
 namespace diminish::daemon {
 

@@ -3,8 +3,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "capture/capture_session.h"
-#include "model/textured_model.h"
+#include "algo/capture/capture_session.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish::daemon {
 

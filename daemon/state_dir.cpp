@@ -1,4 +1,4 @@
-#include "state_dir.h"
+#include "daemon/state_dir.h"
 
 #include <algorithm>
 #include <cctype>
@@ -7,8 +7,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "core/atomic_file.h"
-#include "protocol_json.h"
+#include "algo/core/atomic_file.h"
+#include "daemon/protocol_json.h"
 
 namespace diminish::daemon {
 

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "model/textured_model.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish::daemon {
 

@@ -1,6 +1,6 @@
-#include "systemd_notify.h"
+#include "daemon/systemd_notify.h"
 
-#include "diminishd_build.h"
+#include "generated/diminishd_build.h"
 #if DIMINISHD_HAVE_SYSTEMD
 #include <systemd/sd-daemon.h>
 #endif

@@ -9,11 +9,11 @@
 #include <sys/signalfd.h>
 #include <unistd.h>
 
-#include "core/frame_range.h"
-#include "daemon.h"
-#include "diminish/build_config.h"
-#include "option_mapping.h"
-#include "systemd_notify.h"
+#include "algo/core/frame_range.h"
+#include "config/option_mapping.h"
+#include "daemon/daemon.h"
+#include "daemon/systemd_notify.h"
+#include "generated/build_config.h"
 
 namespace diminish::daemon {
 

@@ -11,7 +11,6 @@ add_library(diminish_hal STATIC
   camera/replay/replay_source.cpp
   camera/replay/open_replay_source.cpp
 )
-target_include_directories(diminish_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(diminish_hal PUBLIC diminish_algo PRIVATE nlohmann_json::nlohmann_json)
 
 # Camera and output factories (spec strings -> backends) and the file/null outputs; the device
@@ -23,7 +22,6 @@ target_sources(diminish_hal PRIVATE
   output/open_frame_sink.cpp
   output/file/file_sinks.cpp
 )
-target_include_directories(diminish_hal PUBLIC ${CMAKE_BINARY_DIR}/generated)
 if(DIMINISH_WITH_V4L2)
   target_sources(diminish_hal PRIVATE camera/v4l2/v4l2_source.cpp output/v4l2/v4l2_output_sink.cpp)
 endif()
@@ -42,7 +40,6 @@ if(NOT EGL_FOUND OR NOT GLESV2_FOUND)
   message(FATAL_ERROR "pkg-config found no egl / glesv2: install libegl-dev libgles-dev (tools/setup-debian.sh)")
 endif()
 add_library(diminish_hal_gpu STATIC gpu/gpu_context.cpp)
-target_include_directories(diminish_hal_gpu PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_BINARY_DIR}/generated)
 # diminish_algo for core/result.h only (GpuContext::create returns a Result).
 target_link_libraries(diminish_hal_gpu PUBLIC diminish_algo PRIVATE PkgConfig::EGL PkgConfig::GLESV2)
 if(DIMINISH_WITH_KMS)

@@ -12,7 +12,6 @@ function(diminish_add_test name)
     DIMINISH_VISP_IMAGES_DIR="${DIMINISH_VISP_IMAGES_DIR}"
     DIMINISH_TEST_FIXTURES="${PROJECT_SOURCE_DIR}/tests/fixtures"
     DIMINISH_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}" SKIP_RETURN_CODE 77)
 endfunction()

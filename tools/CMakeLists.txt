@@ -22,7 +22,6 @@ add_executable(diminish
   diminish/calibration_lookup.cpp
 )
 target_link_libraries(diminish PRIVATE diminish_algo diminish_hal diminish_config diminish_synth CLI11::CLI11 nlohmann_json::nlohmann_json)
-target_include_directories(diminish PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(diminish PRIVATE DIMINISH_SHARED_DIR="${DIMINISH_SHARED_DIR}"
   DIMINISH_VISP_IMAGES_DIR="${DIMINISH_VISP_IMAGES_DIR}" DIMINISH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(diminish PRIVATE diminish_capture)

@@ -1,4 +1,4 @@
-#include "calib/calibration.h"
+#include "algo/calib/calibration.h"
 
 #include <algorithm>
 #include <cmath>

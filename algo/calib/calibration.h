@@ -10,8 +10,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "calib/view_selection.h"
-#include "core/camera_intrinsics.h"
+#include "algo/calib/view_selection.h"
+#include "algo/core/camera_intrinsics.h"
 
 namespace diminish::calib {
 

@@ -1,4 +1,4 @@
-#include "calib/calibration_pattern.h"
+#include "algo/calib/calibration_pattern.h"
 
 #include <algorithm>
 #include <cmath>

@@ -8,7 +8,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "core/result.h"
+#include "algo/core/result.h"
 
 namespace diminish::calib {
 

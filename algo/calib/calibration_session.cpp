@@ -1,4 +1,4 @@
-#include "calib/calibration_session.h"
+#include "algo/calib/calibration_session.h"
 
 #include <stdexcept>
 

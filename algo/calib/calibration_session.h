@@ -22,10 +22,10 @@
 
 #include <opencv2/core.hpp>
 
-#include "calib/calibration.h"
-#include "calib/calibration_pattern.h"
-#include "calib/view_selection.h"
-#include "core/image_frame.h"
+#include "algo/calib/calibration.h"
+#include "algo/calib/calibration_pattern.h"
+#include "algo/calib/view_selection.h"
+#include "algo/core/image_frame.h"
 
 namespace diminish::calib {
 

@@ -1,6 +1,6 @@
-#include "calib/calibration_store.h"
+#include "algo/calib/calibration_store.h"
 
-#include "core/atomic_file.h"
+#include "algo/core/atomic_file.h"
 
 
 #include <cerrno>

@@ -11,11 +11,11 @@
 
 #include <opencv2/core.hpp>
 
-#include "calib/calibration.h"
-#include "core/camera_intrinsics.h"
-#include "model/textured_model.h"
+#include "algo/calib/calibration.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/model/textured_model.h"
 
-#include "core/result.h"
+#include "algo/core/result.h"
 
 namespace diminish::calib {
 

@@ -1,4 +1,4 @@
-#include "calib/view_selection.h"
+#include "algo/calib/view_selection.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,10 +1,10 @@
-#include "capture/bootstrapper.h"
+#include "algo/capture/bootstrapper.h"
 
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 
-#include "capture/two_view_geometry.h"
+#include "algo/capture/two_view_geometry.h"
 
 namespace diminish {
 

@@ -13,10 +13,10 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "capture/capture_options.h"
-#include "capture/feature_tracking.h"
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
+#include "algo/capture/capture_options.h"
+#include "algo/capture/feature_tracking.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
 
 namespace diminish {
 

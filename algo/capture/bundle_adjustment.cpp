@@ -1,4 +1,4 @@
-#include "capture/bundle_adjustment.h"
+#include "algo/capture/bundle_adjustment.h"
 
 #include <algorithm>
 #include <cmath>

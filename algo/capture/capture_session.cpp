@@ -1,4 +1,4 @@
-#include "capture/capture_session.h"
+#include "algo/capture/capture_session.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,7 +9,7 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "capture/two_view_geometry.h"
+#include "algo/capture/two_view_geometry.h"
 
 namespace diminish {
 

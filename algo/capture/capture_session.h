@@ -16,14 +16,14 @@
 
 #include <opencv2/core.hpp>
 
-#include "capture/bootstrapper.h"
-#include "capture/bundle_adjustment.h"
-#include "capture/capture_options.h"
-#include "capture/feature_tracking.h"
-#include "capture/map_growth.h"
-#include "capture/mesh_builder.h"
-#include "core/image_frame.h"
-#include "model/textured_model.h"
+#include "algo/capture/bootstrapper.h"
+#include "algo/capture/bundle_adjustment.h"
+#include "algo/capture/capture_options.h"
+#include "algo/capture/feature_tracking.h"
+#include "algo/capture/map_growth.h"
+#include "algo/capture/mesh_builder.h"
+#include "algo/core/image_frame.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

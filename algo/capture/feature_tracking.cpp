@@ -1,4 +1,4 @@
-#include "capture/feature_tracking.h"
+#include "algo/capture/feature_tracking.h"
 
 #include <cmath>
 

@@ -7,8 +7,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "capture/capture_options.h"
-#include "core/camera_intrinsics.h"
+#include "algo/capture/capture_options.h"
+#include "algo/core/camera_intrinsics.h"
 
 namespace diminish {
 

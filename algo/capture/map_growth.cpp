@@ -1,10 +1,10 @@
-#include "capture/map_growth.h"
+#include "algo/capture/map_growth.h"
 
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
 
-#include "capture/two_view_geometry.h"
+#include "algo/capture/two_view_geometry.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "capture/mesh_builder.h"
+#include "algo/capture/mesh_builder.h"
 
 #include <algorithm>
 #include <cmath>

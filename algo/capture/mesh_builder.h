@@ -10,10 +10,10 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "capture/capture_options.h"
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "model/textured_model.h"
+#include "algo/capture/capture_options.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "capture/offline_build.h"
+#include "algo/capture/offline_build.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,8 +8,8 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "capture/feature_tracking.h"
-#include "capture/two_view_geometry.h"
+#include "algo/capture/feature_tracking.h"
+#include "algo/capture/two_view_geometry.h"
 
 namespace diminish {
 

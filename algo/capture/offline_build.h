@@ -12,10 +12,10 @@
 
 #include <opencv2/core.hpp>
 
-#include "capture/bundle_adjustment.h"
-#include "capture/capture_options.h"
-#include "capture/mesh_builder.h"
-#include "model/textured_model.h"
+#include "algo/capture/bundle_adjustment.h"
+#include "algo/capture/capture_options.h"
+#include "algo/capture/mesh_builder.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

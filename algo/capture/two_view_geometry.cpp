@@ -1,4 +1,4 @@
-#include "capture/two_view_geometry.h"
+#include "algo/capture/two_view_geometry.h"
 
 #include <algorithm>
 #include <cmath>

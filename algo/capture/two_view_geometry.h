@@ -9,8 +9,8 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "capture/capture_options.h"
-#include "core/pose.h"
+#include "algo/capture/capture_options.h"
+#include "algo/core/pose.h"
 
 namespace diminish {
 

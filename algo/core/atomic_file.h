@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <string_view>
 
-#include "core/result.h"
+#include "algo/core/result.h"
 
 namespace diminish {
 

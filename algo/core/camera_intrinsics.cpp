@@ -1,4 +1,4 @@
-#include "core/camera_intrinsics.h"
+#include "algo/core/camera_intrinsics.h"
 
 #include <cmath>
 #include <sstream>

@@ -1,4 +1,4 @@
-#include "core/frame_range.h"
+#include "algo/core/frame_range.h"
 
 #include <charconv>
 

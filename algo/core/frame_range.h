@@ -6,7 +6,7 @@
 #include <optional>
 #include <string>
 
-#include "core/result.h"
+#include "algo/core/result.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "core/pose.h"
+#include "algo/core/pose.h"
 
 #include <algorithm>
 #include <cmath>

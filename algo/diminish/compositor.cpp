@@ -1,4 +1,4 @@
-#include "diminish/compositor.h"
+#include "algo/diminish/compositor.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -6,7 +6,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/roi.h"
+#include "algo/diminish/roi.h"
 
 namespace diminish {
 

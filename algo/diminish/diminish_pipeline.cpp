@@ -1,4 +1,4 @@
-#include "diminish/diminish_pipeline.h"
+#include "algo/diminish/diminish_pipeline.h"
 
 #include <chrono>
 #include <condition_variable>
@@ -9,8 +9,8 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/roi.h"
-#include "diminish/scene_up.h"
+#include "algo/diminish/roi.h"
+#include "algo/diminish/scene_up.h"
 
 namespace diminish {
 

@@ -17,15 +17,15 @@
 
 #include <opencv2/core.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "core/image_frame.h"
-#include "diminish/compositor.h"
-#include "diminish/photometric_registration.h"
-#include "diminish/relocalizer.h"
-#include "diminish/synthesis_tracker.h"
-#include "diminish/tracking_options.h"
-#include "model/textured_model.h"
-#include "render/ibr_renderer.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/image_frame.h"
+#include "algo/diminish/compositor.h"
+#include "algo/diminish/photometric_registration.h"
+#include "algo/diminish/relocalizer.h"
+#include "algo/diminish/synthesis_tracker.h"
+#include "algo/diminish/tracking_options.h"
+#include "algo/model/textured_model.h"
+#include "algo/render/ibr_renderer.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "diminish/mesh_depth.h"
+#include "algo/diminish/mesh_depth.h"
 
 #include <algorithm>
 #include <array>

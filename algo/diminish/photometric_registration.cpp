@@ -1,4 +1,4 @@
-#include "diminish/photometric_registration.h"
+#include "algo/diminish/photometric_registration.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "diminish/relocalizer.h"
+#include "algo/diminish/relocalizer.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,9 +8,9 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "capture/feature_tracking.h"
-#include "capture/two_view_geometry.h"
-#include "diminish/mesh_depth.h"
+#include "algo/capture/feature_tracking.h"
+#include "algo/capture/two_view_geometry.h"
+#include "algo/diminish/mesh_depth.h"
 
 namespace diminish {
 

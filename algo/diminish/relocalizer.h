@@ -14,10 +14,10 @@
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "diminish/synthesis_tracker.h"
-#include "diminish/tracking_options.h"
-#include "model/textured_model.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/diminish/synthesis_tracker.h"
+#include "algo/diminish/tracking_options.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "diminish/roi.h"
+#include "algo/diminish/roi.h"
 
 #include <algorithm>
 #include <cmath>

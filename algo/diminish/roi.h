@@ -8,9 +8,9 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "model/textured_model.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

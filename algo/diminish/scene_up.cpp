@@ -1,4 +1,4 @@
-#include "diminish/scene_up.h"
+#include "algo/diminish/scene_up.h"
 
 #include <algorithm>
 #include <cmath>

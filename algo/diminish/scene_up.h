@@ -9,7 +9,7 @@
 
 #include <Eigen/Core>
 
-#include "model/textured_model.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

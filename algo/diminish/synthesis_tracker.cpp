@@ -1,4 +1,4 @@
-#include "diminish/synthesis_tracker.h"
+#include "algo/diminish/synthesis_tracker.h"
 
 #include <algorithm>
 #include <chrono>
@@ -8,7 +8,7 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/mesh_depth.h"
+#include "algo/diminish/mesh_depth.h"
 
 namespace diminish {
 

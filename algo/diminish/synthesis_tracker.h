@@ -10,10 +10,10 @@
 
 #include <opencv2/core.hpp>
 
-#include "capture/feature_tracking.h"
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "diminish/tracking_options.h"
+#include "algo/capture/feature_tracking.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/diminish/tracking_options.h"
 
 namespace diminish {
 

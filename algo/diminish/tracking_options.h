@@ -2,7 +2,7 @@
 // relocalization, and what one registration attempt reports.
 #pragma once
 
-#include "core/pose.h"
+#include "algo/core/pose.h"
 
 namespace diminish {
 

@@ -1,13 +1,13 @@
-#include "eval/box_placement.h"
+#include "algo/eval/box_placement.h"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <utility>
 
-#include "diminish/mesh_depth.h"
-#include "diminish/roi.h"
-#include "diminish/scene_up.h"
+#include "algo/diminish/mesh_depth.h"
+#include "algo/diminish/roi.h"
+#include "algo/diminish/scene_up.h"
 
 namespace diminish::eval {
 

@@ -11,10 +11,10 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "eval/occluder.h"
-#include "model/textured_model.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/eval/occluder.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish::eval {
 

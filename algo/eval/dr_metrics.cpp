@@ -1,4 +1,4 @@
-#include "eval/dr_metrics.h"
+#include "algo/eval/dr_metrics.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "eval/lighting.h"
+#include "algo/eval/lighting.h"
 
 #include <cmath>
 #include <sstream>

@@ -7,8 +7,8 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
 
 namespace diminish::eval {
 

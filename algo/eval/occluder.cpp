@@ -1,4 +1,4 @@
-#include "eval/occluder.h"
+#include "algo/eval/occluder.h"
 
 #include <algorithm>
 #include <cmath>

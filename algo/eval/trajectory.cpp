@@ -1,4 +1,4 @@
-#include "eval/trajectory.h"
+#include "algo/eval/trajectory.h"
 
 #include <cmath>
 

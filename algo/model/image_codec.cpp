@@ -1,4 +1,4 @@
-#include "model/image_codec.h"
+#include "algo/model/image_codec.h"
 
 #include <cstring>
 #include <stdexcept>

@@ -1,4 +1,4 @@
-#include "model/model_export.h"
+#include "algo/model/model_export.h"
 
 #include <algorithm>
 #include <array>
@@ -13,7 +13,7 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
 
-#include "model/model_store.h"
+#include "algo/model/model_store.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "model/model_schema.h"
+#include "algo/model/model_schema.h"
 
 #include <sqlite3.h>
 

@@ -1,4 +1,4 @@
-#include "model/model_store.h"
+#include "algo/model/model_store.h"
 
 #include <fcntl.h>
 #include <sqlite3.h>
@@ -16,8 +16,8 @@
 #include <sstream>
 #include <utility>
 
-#include "diminish/build_config.h"
-#include "model/model_schema.h"
+#include "algo/model/model_schema.h"
+#include "generated/build_config.h"
 
 namespace diminish {
 

@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "model/image_codec.h"
-#include "model/textured_model.h"
+#include "algo/model/image_codec.h"
+#include "algo/model/textured_model.h"
 
 struct sqlite3;
 

@@ -1,6 +1,6 @@
 #include <algorithm>
 
-#include "model/textured_model.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "render/blend_weights.h"
+#include "algo/render/blend_weights.h"
 
 #include <algorithm>
 

@@ -8,7 +8,7 @@
 
 #include <Eigen/Core>
 
-#include "core/pose.h"
+#include "algo/core/pose.h"
 
 namespace diminish {
 

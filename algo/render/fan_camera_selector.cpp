@@ -1,4 +1,4 @@
-#include "render/fan_camera_selector.h"
+#include "algo/render/fan_camera_selector.h"
 
 #include <algorithm>
 #include <limits>

@@ -26,10 +26,10 @@
 
 #include <Eigen/Core>
 
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "model/textured_model.h"
-#include "render/blend_weights.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/model/textured_model.h"
+#include "algo/render/blend_weights.h"
 
 namespace diminish {
 

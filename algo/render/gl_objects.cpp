@@ -1,4 +1,4 @@
-#include "render/gl_objects.h"
+#include "algo/render/gl_objects.h"
 
 #include <algorithm>
 #include <cstdio>

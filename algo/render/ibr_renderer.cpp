@@ -1,4 +1,4 @@
-#include "render/ibr_renderer.h"
+#include "algo/render/ibr_renderer.h"
 
 #include <algorithm>
 #include <array>
@@ -12,9 +12,9 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "render/gl_objects.h"
-#include "render/ibr_shaders.h"
-#include "render/keyframe_layer_cache.h"
+#include "algo/render/gl_objects.h"
+#include "algo/render/ibr_shaders.h"
+#include "algo/render/keyframe_layer_cache.h"
 
 namespace diminish {
 

@@ -13,12 +13,12 @@
 
 #include <opencv2/core.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "model/textured_model.h"
-#include "render/blend_weights.h"
-#include "render/fan_camera_selector.h"
-#include "render/keyframe_images.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/model/textured_model.h"
+#include "algo/render/blend_weights.h"
+#include "algo/render/fan_camera_selector.h"
+#include "algo/render/keyframe_images.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "render/ibr_shaders.h"
+#include "algo/render/ibr_shaders.h"
 
 #include <algorithm>
 

@@ -7,7 +7,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "model/textured_model.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish {
 

@@ -1,4 +1,4 @@
-#include "render/keyframe_layer_cache.h"
+#include "algo/render/keyframe_layer_cache.h"
 
 #include <algorithm>
 #include <climits>

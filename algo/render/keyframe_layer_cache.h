@@ -19,10 +19,10 @@
 
 #include <opencv2/core.hpp>
 
-#include "core/camera_intrinsics.h"
-#include "model/textured_model.h"
-#include "render/gl_objects.h"
-#include "render/keyframe_images.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/model/textured_model.h"
+#include "algo/render/gl_objects.h"
+#include "algo/render/keyframe_images.h"
 
 namespace diminish {
 

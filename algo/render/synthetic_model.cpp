@@ -1,4 +1,4 @@
-#include "render/synthetic_model.h"
+#include "algo/render/synthetic_model.h"
 
 #include <algorithm>
 #include <cmath>

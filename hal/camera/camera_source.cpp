@@ -1,4 +1,4 @@
-#include "camera/camera_source.h"
+#include "hal/camera/camera_source.h"
 
 namespace diminish::hal {
 

@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
-#include "core/camera_intrinsics.h"
-#include "core/image_frame.h"
-#include "core/pose.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/image_frame.h"
+#include "algo/core/pose.h"
 
 namespace diminish::hal {
 

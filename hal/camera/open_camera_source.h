@@ -5,9 +5,9 @@
 #include <memory>
 #include <string>
 
-#include "camera/camera_source.h"
-#include "camera/live_camera_options.h"
-#include "camera/replay/open_replay_source.h"
+#include "hal/camera/camera_source.h"
+#include "hal/camera/live_camera_options.h"
+#include "hal/camera/replay/open_replay_source.h"
 
 namespace diminish::hal {
 

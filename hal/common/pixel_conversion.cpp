@@ -1,4 +1,4 @@
-#include "common/pixel_conversion.h"
+#include "hal/common/pixel_conversion.h"
 
 #include <algorithm>
 #include <cctype>

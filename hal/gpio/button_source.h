@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "core/result.h"
+#include "algo/core/result.h"
 
 namespace diminish::hal {
 

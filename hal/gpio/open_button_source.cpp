@@ -1,14 +1,14 @@
-#include "gpio/open_button_source.h"
+#include "hal/gpio/open_button_source.h"
 
 #include <sys/eventfd.h>
 #include <unistd.h>
 
 #include <set>
 
-#include "diminish/build_config.h"
+#include "generated/build_config.h"
 
 #if DIMINISH_HAVE_GPIOD
-#include "gpio/gpiod/gpiod_button_source.h"
+#include "hal/gpio/gpiod/gpiod_button_source.h"
 #endif
 
 namespace diminish::hal {

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "gpio/button_source.h"
+#include "hal/gpio/button_source.h"
 
 namespace diminish::hal {
 

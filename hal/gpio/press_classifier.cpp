@@ -1,4 +1,4 @@
-#include "gpio/press_classifier.h"
+#include "hal/gpio/press_classifier.h"
 
 #include <algorithm>
 

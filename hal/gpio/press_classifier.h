@@ -14,7 +14,7 @@
 #include <optional>
 #include <vector>
 
-#include "gpio/button_source.h"
+#include "hal/gpio/button_source.h"
 
 namespace diminish::hal {
 

@@ -1,4 +1,4 @@
-#include "gpu/gpu_context.h"
+#include "hal/gpu/gpu_context.h"
 
 #include <EGL/egl.h>
 #include <EGL/eglext.h>
@@ -16,7 +16,7 @@
 #include <sstream>
 #include <thread>
 
-#include "diminish/build_config.h"
+#include "generated/build_config.h"
 
 #if DIMINISH_HAVE_KMS
 #include <gbm.h>

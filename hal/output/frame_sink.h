@@ -4,8 +4,8 @@
 
 #include <string>
 
-#include "core/image_frame.h"
-#include "core/result.h"
+#include "algo/core/image_frame.h"
+#include "algo/core/result.h"
 
 namespace diminish::hal {
 

@@ -1,12 +1,12 @@
-#include "output/open_frame_sink.h"
+#include "hal/output/open_frame_sink.h"
 
 #include <filesystem>
 
-#include "common/pixel_conversion.h"
-#include "diminish/build_config.h"
-#include "output/file/file_sinks.h"
+#include "generated/build_config.h"
+#include "hal/common/pixel_conversion.h"
+#include "hal/output/file/file_sinks.h"
 #if DIMINISH_HAVE_V4L2
-#include "output/v4l2/v4l2_output_sink.h"
+#include "hal/output/v4l2/v4l2_output_sink.h"
 #endif
 
 namespace diminish::hal {

@@ -6,9 +6,9 @@
 #include <memory>
 #include <string>
 
-#include "core/result.h"
-#include "output/frame_sink.h"
-#include "output/kms/open_kms_sink.h"
+#include "algo/core/result.h"
+#include "hal/output/frame_sink.h"
+#include "hal/output/kms/open_kms_sink.h"
 
 namespace diminish::hal {
 

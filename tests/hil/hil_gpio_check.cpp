@@ -16,7 +16,7 @@
 #include <thread>
 #include <vector>
 
-#include "gpio/open_button_source.h"
+#include "hal/gpio/open_button_source.h"
 
 using namespace diminish::hal;
 using diminish::Result;

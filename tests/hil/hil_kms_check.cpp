@@ -15,8 +15,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "kms_writeback.h"
-#include "output/kms/open_kms_sink.h"
+#include "hal/output/kms/open_kms_sink.h"
+#include "tests/hil/kms_writeback.h"
 
 using namespace diminish;
 using namespace diminish::hal;

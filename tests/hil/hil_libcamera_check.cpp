@@ -19,7 +19,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/libcamera/open_libcamera_source.h"
+#include "hal/camera/libcamera/open_libcamera_source.h"
 
 using namespace diminish;
 using namespace diminish::hal;

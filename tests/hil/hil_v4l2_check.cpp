@@ -23,11 +23,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/camera_source.h"
-#include "camera/datasets/readers.h"
-#include "camera/device_buffer.h"
-#include "common/pixel_conversion.h"
-#include "camera/v4l2/v4l2_source.h"
+#include "hal/camera/camera_source.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/device_buffer.h"
+#include "hal/camera/v4l2/v4l2_source.h"
+#include "hal/common/pixel_conversion.h"
 
 using namespace diminish;
 using namespace diminish::hal;

@@ -1,6 +1,6 @@
 // Writeback: attach the card's writeback connector to the sink's CRTC with a dumb XRGB8888 buffer
 // in one atomic commit, wait for its out-fence, and read the buffer. Allocates freely.
-#include "kms_writeback.h"
+#include "tests/hil/kms_writeback.h"
 
 #include <drm_fourcc.h>
 #include <poll.h>
@@ -15,8 +15,8 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "common/errno_text.h"
-#include "output/kms/kms_test_hook.h"
+#include "hal/common/errno_text.h"
+#include "hal/output/kms/kms_test_hook.h"
 
 namespace diminish::test {
 

@@ -4,8 +4,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "core/result.h"
-#include "output/frame_sink.h"
+#include "algo/core/result.h"
+#include "hal/output/frame_sink.h"
 
 namespace diminish::test {
 

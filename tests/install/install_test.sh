@@ -145,9 +145,9 @@ stop_process() {
   done
   # One look at the state: between a `kill -0` and a `ps` the shell may reap the exited child, and
   # an empty state then read as "still running" (a clean exit reported as hung).
-  local state
-  state="$(ps -o stat= -p "$pid" 2>/dev/null | cut -c1)"
-  if [ -n "$state" ] && [ "$state" != Z ]; then
+  local proc_state
+  proc_state="$(ps -o stat= -p "$pid" 2>/dev/null | cut -c1 || true)"
+  if [ -n "$proc_state" ] && [ "$proc_state" != Z ]; then
     kill -KILL "$pid" 2>/dev/null || true
     wait "$pid" 2>/dev/null || true
     stopped="hung"

@@ -1,4 +1,4 @@
-#include "daemon_harness.h"
+#include "tests/integration/daemon_harness.h"
 
 #include <cerrno>
 #include <csignal>

@@ -20,12 +20,12 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "camera/replay/open_replay_source.h"
-#include "diminish/roi.h"
-#include "eval/box_placement.h"
-#include "eval/occluder.h"
-#include "model/model_store.h"
-#include "option_mapping.h"
+#include "algo/diminish/roi.h"
+#include "algo/eval/box_placement.h"
+#include "algo/eval/occluder.h"
+#include "algo/model/model_store.h"
+#include "config/option_mapping.h"
+#include "hal/camera/replay/open_replay_source.h"
 
 using namespace diminish;
 namespace fs = std::filesystem;

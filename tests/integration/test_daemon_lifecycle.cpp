@@ -15,7 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "daemon_harness.h"
+#include "tests/integration/daemon_harness.h"
 
 namespace diminish::test {
 namespace {

@@ -12,7 +12,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
-#include "daemon_harness.h"
+#include "tests/integration/daemon_harness.h"
 
 namespace diminish::test {
 namespace {

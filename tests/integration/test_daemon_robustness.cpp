@@ -12,7 +12,7 @@
 
 #include <gtest/gtest.h>
 
-#include "daemon_harness.h"
+#include "tests/integration/daemon_harness.h"
 
 namespace diminish::test {
 namespace {

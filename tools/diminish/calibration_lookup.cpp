@@ -1,8 +1,8 @@
-#include "diminish/calibration_lookup.h"
+#include "tools/diminish/calibration_lookup.h"
 
 #include <stdexcept>
 
-#include "diminish/commands.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 

@@ -8,8 +8,8 @@
 #include <CLI/CLI.hpp>
 #include <opencv2/core.hpp>
 
-#include "calib/calibration_store.h"
-#include "camera/camera_source.h"
+#include "algo/calib/calibration_store.h"
+#include "hal/camera/camera_source.h"
 
 namespace diminish::tool {
 

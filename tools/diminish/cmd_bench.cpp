@@ -13,8 +13,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "diminish/commands.h"
-#include "model/image_codec.h"
+#include "algo/model/image_codec.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 namespace {

@@ -9,12 +9,12 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "camera/datasets/readers.h"
-#include "capture/capture_session.h"
-#include "capture/offline_build.h"
-#include "diminish/commands.h"
-#include "eval/trajectory.h"
-#include "synth/synthetic_scene.h"
+#include "algo/capture/capture_session.h"
+#include "algo/capture/offline_build.h"
+#include "algo/eval/trajectory.h"
+#include "hal/camera/datasets/readers.h"
+#include "tools/diminish/commands.h"
+#include "tools/synth/synthetic_scene.h"
 
 #ifndef DIMINISH_SHARED_DIR
 #define DIMINISH_SHARED_DIR "../shared"

@@ -12,11 +12,11 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/commands.h"
-#include "diminish/run_support.h"
-#include "gpu/gpu_context.h"
-#include "render/ibr_renderer.h"
-#include "render/synthetic_model.h"
+#include "algo/render/ibr_renderer.h"
+#include "algo/render/synthetic_model.h"
+#include "hal/gpu/gpu_context.h"
+#include "tools/diminish/commands.h"
+#include "tools/diminish/run_support.h"
 
 namespace diminish::tool {
 

@@ -20,12 +20,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "diminish/build_config.h"
-#include "diminish/commands.h"
-#include "diminish/roi.h"
-#include "diminish/run_support.h"
-#include "eval/occluder.h"
+#include "algo/diminish/roi.h"
+#include "algo/eval/occluder.h"
+#include "generated/build_config.h"
+#include "hal/camera/datasets/readers.h"
+#include "tools/diminish/commands.h"
+#include "tools/diminish/run_support.h"
 
 namespace diminish::tool {
 

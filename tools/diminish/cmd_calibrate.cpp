@@ -12,12 +12,12 @@
 
 #include <nlohmann/json.hpp>
 
-#include "calib/calibration_session.h"
-#include "calib/calibration_store.h"
-#include "camera/open_camera_source.h"
-#include "diminish/build_config.h"
-#include "diminish/calibration_lookup.h"
-#include "diminish/commands.h"
+#include "algo/calib/calibration_session.h"
+#include "algo/calib/calibration_store.h"
+#include "generated/build_config.h"
+#include "hal/camera/open_camera_source.h"
+#include "tools/diminish/calibration_lookup.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 namespace {

@@ -12,16 +12,16 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "camera/replay/open_replay_source.h"
-#include "capture/capture_session.h"
-#include "capture/offline_build.h"
-#include "diminish/build_config.h"
-#include "diminish/calibration_lookup.h"
-#include "diminish/commands.h"
-#include "eval/trajectory.h"
-#include "model/model_store.h"
-#include "option_mapping.h"
+#include "algo/capture/capture_session.h"
+#include "algo/capture/offline_build.h"
+#include "algo/eval/trajectory.h"
+#include "algo/model/model_store.h"
+#include "config/option_mapping.h"
+#include "generated/build_config.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/replay/open_replay_source.h"
+#include "tools/diminish/calibration_lookup.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 namespace {

@@ -1,6 +1,6 @@
 #include <iostream>
 
-#include "diminish/commands.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 

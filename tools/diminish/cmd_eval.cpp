@@ -27,20 +27,20 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "camera/replay/open_replay_source.h"
-#include "capture/offline_build.h"
-#include "diminish/build_config.h"
-#include "diminish/compositor.h"
-#include "diminish/commands.h"
-#include "diminish/mesh_depth.h"
-#include "diminish/run_support.h"
-#include "eval/box_placement.h"
-#include "eval/dr_metrics.h"
-#include "eval/lighting.h"
-#include "eval/occluder.h"
-#include "eval/trajectory.h"
-#include "render/ibr_renderer.h"
+#include "algo/capture/offline_build.h"
+#include "algo/diminish/compositor.h"
+#include "algo/diminish/mesh_depth.h"
+#include "algo/eval/box_placement.h"
+#include "algo/eval/dr_metrics.h"
+#include "algo/eval/lighting.h"
+#include "algo/eval/occluder.h"
+#include "algo/eval/trajectory.h"
+#include "algo/render/ibr_renderer.h"
+#include "generated/build_config.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/replay/open_replay_source.h"
+#include "tools/diminish/commands.h"
+#include "tools/diminish/run_support.h"
 
 namespace diminish::tool {
 

@@ -9,11 +9,11 @@
 
 #include <nlohmann/json.hpp>
 
-#include "calib/calibration_store.h"
-#include "diminish/commands.h"
-#include "model/model_export.h"
-#include "model/model_schema.h"
-#include "model/model_store.h"
+#include "algo/calib/calibration_store.h"
+#include "algo/model/model_export.h"
+#include "algo/model/model_schema.h"
+#include "algo/model/model_store.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 namespace {

@@ -19,10 +19,10 @@
 
 #include <nlohmann/json.hpp>
 
-#include "camera/open_camera_source.h"
-#include "diminish/build_config.h"
-#include "diminish/commands.h"
-#include "output/file/file_sinks.h"
+#include "generated/build_config.h"
+#include "hal/camera/open_camera_source.h"
+#include "hal/output/file/file_sinks.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 namespace {

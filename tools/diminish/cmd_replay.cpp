@@ -12,8 +12,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "camera/replay/open_replay_source.h"
-#include "diminish/commands.h"
+#include "hal/camera/replay/open_replay_source.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 namespace {

@@ -9,12 +9,12 @@
 #include <memory>
 #include <string>
 
-#include "camera/open_camera_source.h"
-#include "common/pixel_conversion.h"
-#include "diminish/build_config.h"
-#include "diminish/commands.h"
+#include "generated/build_config.h"
+#include "hal/camera/open_camera_source.h"
+#include "hal/common/pixel_conversion.h"
+#include "tools/diminish/commands.h"
 #if DIMINISH_HAVE_V4L2
-#include "output/v4l2/v4l2_output_sink.h"
+#include "hal/output/v4l2/v4l2_output_sink.h"
 #endif
 
 namespace diminish::tool {

@@ -23,17 +23,17 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "calib/calibration_store.h"
-#include "camera/replay/open_replay_source.h"
-#include "core/frame_range.h"
-#include "diminish/calibration_lookup.h"
-#include "diminish/commands.h"
-#include "diminish/roi.h"
-#include "diminish/run_support.h"
-#include "eval/box_placement.h"
-#include "eval/dr_metrics.h"
-#include "eval/occluder.h"
-#include "model/model_store.h"
+#include "algo/calib/calibration_store.h"
+#include "algo/core/frame_range.h"
+#include "algo/diminish/roi.h"
+#include "algo/eval/box_placement.h"
+#include "algo/eval/dr_metrics.h"
+#include "algo/eval/occluder.h"
+#include "algo/model/model_store.h"
+#include "hal/camera/replay/open_replay_source.h"
+#include "tools/diminish/calibration_lookup.h"
+#include "tools/diminish/commands.h"
+#include "tools/diminish/run_support.h"
 
 namespace diminish::tool {
 

@@ -1,7 +1,7 @@
 #include <iostream>
 
-#include "diminish/commands.h"
-#include "synth/synthetic_scene.h"
+#include "tools/diminish/commands.h"
+#include "tools/synth/synthetic_scene.h"
 
 #ifndef DIMINISH_SHARED_DIR
 #define DIMINISH_SHARED_DIR "../shared"

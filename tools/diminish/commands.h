@@ -3,7 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "settings.h"
+#include "config/settings.h"
 
 namespace diminish::tool {
 

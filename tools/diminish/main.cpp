@@ -1,8 +1,8 @@
 // diminish: the offline tool. Each capability adds its subcommand (see commands.h).
 #include <iostream>
 
-#include "diminish/build_config.h"
-#include "diminish/commands.h"
+#include "generated/build_config.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 int& exitCode() {

@@ -1,4 +1,4 @@
-#include "diminish/run_support.h"
+#include "tools/diminish/run_support.h"
 
 #include <chrono>
 #include <filesystem>
@@ -7,7 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/commands.h"
+#include "tools/diminish/commands.h"
 
 namespace diminish::tool {
 

@@ -9,13 +9,13 @@
 
 #include <opencv2/core.hpp>
 
-#include "camera/camera_source.h"
-#include "capture/capture_session.h"
-#include "diminish/diminish_pipeline.h"
-#include "gpu/gpu_context.h"
-#include "option_mapping.h"
-#include "render/ibr_renderer.h"
-#include "settings.h"
+#include "algo/capture/capture_session.h"
+#include "algo/diminish/diminish_pipeline.h"
+#include "algo/render/ibr_renderer.h"
+#include "config/option_mapping.h"
+#include "config/settings.h"
+#include "hal/camera/camera_source.h"
+#include "hal/gpu/gpu_context.h"
 
 namespace diminish::tool {
 

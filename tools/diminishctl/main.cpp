@@ -27,7 +27,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
-#include "command_table.h"
+#include "daemon/command_table.h"
 
 using nlohmann::json;
 using diminish::daemon::CommandField;

@@ -1,4 +1,3 @@
 # The synthetic-sequence generator: its own ray caster, shared by tests and `diminish synth`.
 add_library(diminish_synth STATIC synthetic_scene.cpp)
-target_include_directories(diminish_synth PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(diminish_synth PUBLIC diminish_algo)

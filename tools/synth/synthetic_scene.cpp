@@ -1,4 +1,4 @@
-#include "synth/synthetic_scene.h"
+#include "tools/synth/synthetic_scene.h"
 
 #include <cmath>
 #include <filesystem>

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
 
 namespace diminish::hal {
 

@@ -5,8 +5,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "camera/datasets/readers.h"
-#include "camera/datasets/text_parsing.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/datasets/text_parsing.h"
 
 namespace diminish::hal {
 

@@ -3,8 +3,8 @@
 // with projection P = K [R | t]: [R | t] maps world points into the camera (OpenCV axes).
 #include <cmath>
 
-#include "camera/datasets/readers.h"
-#include "camera/datasets/text_parsing.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/datasets/text_parsing.h"
 
 namespace diminish::hal {
 

@@ -13,8 +13,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "camera/datasets/dataset.h"
-#include "camera/result.h"
+#include "algo/core/result.h"
+#include "hal/camera/datasets/dataset.h"
 
 namespace diminish::hal {
 

@@ -1,4 +1,4 @@
-#include "camera/datasets/text_parsing.h"
+#include "hal/camera/datasets/text_parsing.h"
 
 #include <cctype>
 #include <charconv>
@@ -6,7 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "core/pose.h"
+#include "algo/core/pose.h"
 
 namespace diminish::hal::text {
 

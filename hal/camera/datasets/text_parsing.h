@@ -12,7 +12,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "camera/result.h"
+#include "algo/core/result.h"
 
 namespace diminish::hal::text {
 

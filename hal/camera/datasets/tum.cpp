@@ -7,8 +7,8 @@
 #include <array>
 #include <cmath>
 
-#include "camera/datasets/readers.h"
-#include "camera/datasets/text_parsing.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/datasets/text_parsing.h"
 
 namespace diminish::hal {
 

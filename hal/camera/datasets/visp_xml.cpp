@@ -12,8 +12,8 @@
 #include <cstdint>
 #include <sstream>
 
-#include "camera/datasets/readers.h"
-#include "camera/datasets/text_parsing.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/datasets/text_parsing.h"
 
 namespace diminish::hal {
 

@@ -2,7 +2,7 @@
 // one), shared by every source. Completed requests arrive on libcamera's thread and are only
 // queued there; read() takes the freshest, requeues the older ones, and hands the frame out with
 // a deleter that requeues its request, so buffers return to the camera when the last copy drops.
-#include "camera/libcamera/open_libcamera_source.h"
+#include "hal/camera/libcamera/open_libcamera_source.h"
 
 #include <sys/mman.h>
 
@@ -21,8 +21,8 @@
 #include <mutex>
 #include <optional>
 
-#include "camera/device_buffer.h"
-#include "common/pixel_conversion.h"
+#include "hal/camera/device_buffer.h"
+#include "hal/common/pixel_conversion.h"
 
 namespace diminish::hal {
 namespace {

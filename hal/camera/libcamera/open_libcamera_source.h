@@ -6,10 +6,10 @@
 #include <string>
 #include <vector>
 
-#include "camera/camera_source.h"
-#include "camera/live_camera_options.h"
-#include "camera/result.h"
-#include "diminish/build_config.h"
+#include "algo/core/result.h"
+#include "generated/build_config.h"
+#include "hal/camera/camera_source.h"
+#include "hal/camera/live_camera_options.h"
 
 namespace diminish::hal {
 

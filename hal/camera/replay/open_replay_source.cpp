@@ -1,4 +1,4 @@
-#include "camera/replay/open_replay_source.h"
+#include "hal/camera/replay/open_replay_source.h"
 
 #include <algorithm>
 

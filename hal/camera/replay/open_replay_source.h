@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "camera/datasets/readers.h"
-#include "camera/replay/replay_source.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/replay/replay_source.h"
 
 namespace diminish::hal {
 

@@ -1,4 +1,4 @@
-#include "camera/replay/replay_source.h"
+#include "hal/camera/replay/replay_source.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>

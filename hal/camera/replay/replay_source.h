@@ -9,9 +9,9 @@
 #include <optional>
 #include <string>
 
-#include "camera/camera_source.h"
-#include "camera/datasets/dataset.h"
-#include "camera/result.h"
+#include "algo/core/result.h"
+#include "hal/camera/camera_source.h"
+#include "hal/camera/datasets/dataset.h"
 
 namespace diminish::hal {
 

@@ -1,7 +1,7 @@
 // V4L2 capture. Frames hold their driver buffer (ImageFrame::buffer_owner -> DeviceBuffer) and
 // give it back to the driver when released; GREY and BGR24 frames wrap the mapped buffer without
 // a copy, the other formats are converted once into the frame's own (reused) image.
-#include "camera/v4l2/v4l2_source.h"
+#include "hal/camera/v4l2/v4l2_source.h"
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
@@ -21,12 +21,12 @@
 #include <mutex>
 #include <thread>
 
-#include "camera/datasets/readers.h"
-#include "camera/device_buffer.h"
-#include "common/errno_text.h"
-#include "common/ioctl.h"
-#include "common/monotonic_clock.h"
-#include "common/pixel_conversion.h"
+#include "hal/camera/datasets/readers.h"
+#include "hal/camera/device_buffer.h"
+#include "hal/common/errno_text.h"
+#include "hal/common/ioctl.h"
+#include "hal/common/monotonic_clock.h"
+#include "hal/common/pixel_conversion.h"
 
 namespace diminish::hal {
 

@@ -8,9 +8,9 @@
 #include <string_view>
 #include <vector>
 
-#include "camera/camera_source.h"
-#include "camera/live_camera_options.h"
-#include "camera/result.h"
+#include "algo/core/result.h"
+#include "hal/camera/camera_source.h"
+#include "hal/camera/live_camera_options.h"
 
 namespace diminish::hal {
 

@@ -2,7 +2,7 @@
 // Edges carry the kernel's CLOCK_MONOTONIC timestamps; the timer wakes the loop when a debounce
 // settles or a hold reaches the long-press time (PressClassifier::nextDeadline), so a long press is
 // reported while the button is still held. No thread, no polling.
-#include "gpio/gpiod/gpiod_button_source.h"
+#include "hal/gpio/gpiod/gpiod_button_source.h"
 
 #include <fcntl.h>
 #include <gpiod.h>
@@ -19,9 +19,9 @@
 #include <map>
 #include <optional>
 
-#include "common/errno_text.h"
-#include "common/monotonic_clock.h"
-#include "gpio/press_classifier.h"
+#include "hal/common/errno_text.h"
+#include "hal/common/monotonic_clock.h"
+#include "hal/gpio/press_classifier.h"
 
 namespace diminish::hal {
 namespace {

@@ -5,7 +5,7 @@
 #include <memory>
 #include <string>
 
-#include "gpio/open_button_source.h"
+#include "hal/gpio/open_button_source.h"
 
 namespace diminish::hal {
 

@@ -1,4 +1,4 @@
-#include "output/file/file_sinks.h"
+#include "hal/output/file/file_sinks.h"
 
 #include <algorithm>
 #include <cinttypes>

@@ -11,7 +11,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "output/frame_sink.h"
+#include "hal/output/frame_sink.h"
 
 namespace diminish::hal {
 

@@ -1,6 +1,6 @@
 // Legacy modesetting: the route (connector, CRTC, mode) is chosen on a probe fd per card; the
 // GPU context then opens the chosen card, and this sets the mode and restores the CRTC on its fd.
-#include "output/kms/kms_device.h"
+#include "hal/output/kms/kms_device.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -12,7 +12,7 @@
 #include <filesystem>
 #include <vector>
 
-#include "common/errno_text.h"
+#include "hal/common/errno_text.h"
 
 namespace diminish::hal {
 

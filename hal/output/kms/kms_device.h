@@ -6,8 +6,8 @@
 #include <memory>
 #include <string>
 
-#include "core/result.h"
-#include "output/kms/open_kms_sink.h"
+#include "algo/core/result.h"
+#include "hal/output/kms/open_kms_sink.h"
 
 namespace diminish::hal {
 

@@ -1,4 +1,4 @@
-#include "output/kms/kms_drawing.h"
+#include "hal/output/kms/kms_drawing.h"
 
 #include <EGL/egl.h>
 #include <EGL/eglext.h>

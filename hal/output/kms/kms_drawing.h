@@ -7,8 +7,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "core/result.h"
-#include "gpu/gpu_context.h"
+#include "algo/core/result.h"
+#include "hal/gpu/gpu_context.h"
 
 namespace diminish::hal {
 

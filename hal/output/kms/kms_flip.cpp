@@ -1,4 +1,4 @@
-#include "output/kms/kms_flip.h"
+#include "hal/output/kms/kms_flip.h"
 
 #include <gbm.h>
 #include <poll.h>
@@ -8,7 +8,7 @@
 #include <cerrno>
 #include <string>
 
-#include "common/errno_text.h"
+#include "hal/common/errno_text.h"
 
 namespace diminish::hal {
 

@@ -5,8 +5,8 @@
 
 #include <memory>
 
-#include "core/result.h"
-#include "output/kms/kms_device.h"
+#include "algo/core/result.h"
+#include "hal/output/kms/kms_device.h"
 
 namespace diminish::hal {
 

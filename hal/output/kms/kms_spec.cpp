@@ -1,7 +1,7 @@
 #include <charconv>
 #include <vector>
 
-#include "output/kms/open_kms_sink.h"
+#include "hal/output/kms/open_kms_sink.h"
 
 namespace diminish::hal {
 

@@ -2,13 +2,13 @@
 // card, drawing with GLES into an EGL window surface on a GBM surface. The EGL display and context
 // come from hal/gpu's GpuContext (GBM platform on the same card), so the setup code is shared.
 // The parts: kms_device (route, DRM master, CRTC), kms_flip (buffers and flips), kms_drawing (GLES).
-#include "output/kms/open_kms_sink.h"
+#include "hal/output/kms/open_kms_sink.h"
 
-#include "gpu/gpu_context.h"
-#include "output/kms/kms_device.h"
-#include "output/kms/kms_drawing.h"
-#include "output/kms/kms_flip.h"
-#include "output/kms/kms_test_hook.h"
+#include "hal/gpu/gpu_context.h"
+#include "hal/output/kms/kms_device.h"
+#include "hal/output/kms/kms_drawing.h"
+#include "hal/output/kms/kms_flip.h"
+#include "hal/output/kms/kms_test_hook.h"
 
 namespace diminish::hal {
 namespace {

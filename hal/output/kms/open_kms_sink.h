@@ -5,9 +5,9 @@
 #include <memory>
 #include <string>
 
-#include "core/result.h"
-#include "diminish/build_config.h"
-#include "output/frame_sink.h"
+#include "algo/core/result.h"
+#include "generated/build_config.h"
+#include "hal/output/frame_sink.h"
 
 namespace diminish::hal {
 

@@ -1,4 +1,4 @@
-#include "output/v4l2/v4l2_output_sink.h"
+#include "hal/output/v4l2/v4l2_output_sink.h"
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
@@ -10,7 +10,7 @@
 #include <cstring>
 #include <vector>
 
-#include "common/ioctl.h"
+#include "hal/common/ioctl.h"
 
 namespace diminish::hal {
 

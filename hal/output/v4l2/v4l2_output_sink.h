@@ -6,8 +6,8 @@
 #include <memory>
 #include <string>
 
-#include "common/pixel_conversion.h"
-#include "output/frame_sink.h"
+#include "hal/common/pixel_conversion.h"
+#include "hal/output/frame_sink.h"
 
 namespace diminish::hal {
 

@@ -8,8 +8,8 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "calib/calibration_pattern.h"
-#include "synth/synthetic_scene.h"
+#include "algo/calib/calibration_pattern.h"
+#include "tools/synth/synthetic_scene.h"
 
 namespace diminish::calib::test {
 

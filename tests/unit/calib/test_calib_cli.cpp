@@ -8,9 +8,9 @@
 
 #include <gtest/gtest.h>
 
-#include "../cli_test_support.h"
-#include "calib/calibration_store.h"
-#include "camera/datasets/readers.h"
+#include "algo/calib/calibration_store.h"
+#include "hal/camera/datasets/readers.h"
+#include "tests/unit/cli_test_support.h"
 
 namespace diminish::calib {
 namespace {

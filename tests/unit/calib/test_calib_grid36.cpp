@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "calib/calibration_session.h"
+#include "algo/calib/calibration_session.h"
 
 namespace diminish::calib {
 namespace {

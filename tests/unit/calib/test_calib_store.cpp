@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "calib/calibration_store.h"
+#include "algo/calib/calibration_store.h"
 
 namespace diminish::calib {
 namespace {

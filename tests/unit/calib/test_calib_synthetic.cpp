@@ -5,8 +5,8 @@
 
 #include <gtest/gtest.h>
 
-#include "calib/calibration_session.h"
-#include "synthetic_boards.h"
+#include "algo/calib/calibration_session.h"
+#include "tests/unit/calib/synthetic_boards.h"
 
 namespace diminish::calib {
 namespace {

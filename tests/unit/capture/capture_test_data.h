@@ -11,9 +11,9 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
 
-#include "capture/capture_session.h"
-#include "core/camera_intrinsics.h"
-#include "eval/trajectory.h"
+#include "algo/capture/capture_session.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/eval/trajectory.h"
 
 namespace diminish::test {
 

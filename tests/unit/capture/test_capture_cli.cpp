@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "../cli_test_support.h"
+#include "tests/unit/cli_test_support.h"
 
 namespace {
 

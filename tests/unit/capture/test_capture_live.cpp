@@ -3,7 +3,7 @@
 
 #include <gtest/gtest.h>
 
-#include "capture_test_data.h"
+#include "tests/unit/capture/capture_test_data.h"
 
 using namespace diminish;
 using namespace diminish::test;

@@ -5,9 +5,9 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "camera/datasets/readers.h"
-#include "capture/offline_build.h"
-#include "capture_test_data.h"
+#include "algo/capture/offline_build.h"
+#include "hal/camera/datasets/readers.h"
+#include "tests/unit/capture/capture_test_data.h"
 
 using namespace diminish;
 

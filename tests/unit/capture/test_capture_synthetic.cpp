@@ -7,10 +7,10 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "capture/capture_session.h"
-#include "capture/mesh_builder.h"
-#include "eval/trajectory.h"
-#include "synth/synthetic_scene.h"
+#include "algo/capture/capture_session.h"
+#include "algo/capture/mesh_builder.h"
+#include "algo/eval/trajectory.h"
+#include "tools/synth/synthetic_scene.h"
 
 using namespace diminish;
 

@@ -5,10 +5,10 @@
 
 #include <gtest/gtest.h>
 
-#include "capture/bundle_adjustment.h"
-#include "capture/mesh_builder.h"
-#include "capture/two_view_geometry.h"
-#include "eval/trajectory.h"
+#include "algo/capture/bundle_adjustment.h"
+#include "algo/capture/mesh_builder.h"
+#include "algo/capture/two_view_geometry.h"
+#include "algo/eval/trajectory.h"
 
 using namespace diminish;
 

@@ -4,7 +4,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "settings.h"
+#include "config/settings.h"
 
 using namespace diminish;
 

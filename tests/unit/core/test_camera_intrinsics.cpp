@@ -3,7 +3,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "core/camera_intrinsics.h"
+#include "algo/core/camera_intrinsics.h"
 
 using diminish::CameraIntrinsics;
 

@@ -1,6 +1,6 @@
 #include <gtest/gtest.h>
 
-#include "core/pose.h"
+#include "algo/core/pose.h"
 
 using namespace diminish;
 

@@ -1,6 +1,6 @@
 #include <gtest/gtest.h>
 
-#include "core/frame_range.h"
+#include "algo/core/frame_range.h"
 
 using namespace diminish;
 

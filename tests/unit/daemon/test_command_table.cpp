@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "command_table.h"
+#include "daemon/command_table.h"
 
 namespace diminish::daemon {
 namespace {

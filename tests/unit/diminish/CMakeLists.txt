@@ -4,16 +4,15 @@
 set_property(DIRECTORY PROPERTY LABELS gpu)
 # Tracking by synthesis, relocalization and the mesh z-buffer, on the real ViSP cube video.
 diminish_add_test(test_tracking SOURCES test_tracking.cpp LABELS unit)
-target_link_libraries(test_tracking PRIVATE diminish_tracking diminish_hal_gpu)
+target_link_libraries(test_tracking PRIVATE diminish_dr diminish_eval diminish_hal_gpu)
 # ROI cylinders, scene up, region blending across the border and photometric registration
 # (algo/diminish/roi.h, scene_up.h, compositor.h, photometric_registration.h), on the CPU; the
 # scene-up tests also capture the ViSP cube video and build templeRing offline.
 diminish_add_test(test_roi SOURCES test_roi.cpp test_photometric.cpp LABELS unit)
-target_link_libraries(test_roi PRIVATE diminish_roi diminish_render diminish_capture diminish_synth)
+target_link_libraries(test_roi PRIVATE diminish_dr diminish_synth)
 # The photometric loop through the GPU renderer (IbrRenderer::setColourRatios), then the composite.
 diminish_add_test(test_roi_gpu SOURCES test_photometric_gpu.cpp LABELS unit)
-target_link_libraries(test_roi_gpu PRIVATE diminish_roi diminish_render diminish_hal_gpu)
-target_include_directories(test_roi_gpu PRIVATE ${PROJECT_SOURCE_DIR}/tests/unit/render)
+target_link_libraries(test_roi_gpu PRIVATE diminish_dr diminish_hal_gpu)
 # The whole loop on the real ViSP cube video: a pasted box removed, and the fail-safes.
 diminish_add_test(test_diminish_pipeline SOURCES test_diminish_pipeline.cpp LABELS unit)
 target_link_libraries(test_diminish_pipeline PRIVATE diminish_dr diminish_eval diminish_hal_gpu)

@@ -10,14 +10,14 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "../render/gpu_test_support.h"
-#include "capture/capture_session.h"
-#include "diminish/diminish_pipeline.h"
-#include "diminish/roi.h"
-#include "eval/box_placement.h"
-#include "eval/dr_metrics.h"
-#include "eval/occluder.h"
-#include "test_tracking_data.h"
+#include "algo/capture/capture_session.h"
+#include "algo/diminish/diminish_pipeline.h"
+#include "algo/diminish/roi.h"
+#include "algo/eval/box_placement.h"
+#include "algo/eval/dr_metrics.h"
+#include "algo/eval/occluder.h"
+#include "tests/unit/diminish/test_tracking_data.h"
+#include "tests/unit/render/gpu_test_support.h"
 
 using namespace diminish;
 using namespace diminish::test;

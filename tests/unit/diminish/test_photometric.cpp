@@ -8,10 +8,10 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/compositor.h"
-#include "diminish/photometric_registration.h"
-#include "diminish/roi.h"
-#include "render/synthetic_model.h"
+#include "algo/diminish/compositor.h"
+#include "algo/diminish/photometric_registration.h"
+#include "algo/diminish/roi.h"
+#include "algo/render/synthetic_model.h"
 
 using namespace diminish;
 

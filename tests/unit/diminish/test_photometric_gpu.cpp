@@ -7,12 +7,12 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "diminish/compositor.h"
-#include "diminish/photometric_registration.h"
-#include "diminish/roi.h"
-#include "gpu_test_support.h"
-#include "render/ibr_renderer.h"
-#include "render/synthetic_model.h"
+#include "algo/diminish/compositor.h"
+#include "algo/diminish/photometric_registration.h"
+#include "algo/diminish/roi.h"
+#include "algo/render/ibr_renderer.h"
+#include "algo/render/synthetic_model.h"
+#include "tests/unit/render/gpu_test_support.h"
 
 using namespace diminish;
 

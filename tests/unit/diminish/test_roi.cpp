@@ -10,14 +10,14 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "../capture/capture_test_data.h"
-#include "camera/datasets/readers.h"
-#include "capture/offline_build.h"
-#include "diminish/compositor.h"
-#include "diminish/roi.h"
-#include "diminish/scene_up.h"
-#include "render/synthetic_model.h"
-#include "synth/synthetic_scene.h"
+#include "algo/capture/offline_build.h"
+#include "algo/diminish/compositor.h"
+#include "algo/diminish/roi.h"
+#include "algo/diminish/scene_up.h"
+#include "algo/render/synthetic_model.h"
+#include "hal/camera/datasets/readers.h"
+#include "tests/unit/capture/capture_test_data.h"
+#include "tools/synth/synthetic_scene.h"
 
 using namespace diminish;
 

@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "../cli_test_support.h"
+#include "tests/unit/cli_test_support.h"
 
 namespace {
 

@@ -13,14 +13,14 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "../render/gpu_test_support.h"
-#include "diminish/mesh_depth.h"
-#include "diminish/relocalizer.h"
-#include "diminish/synthesis_tracker.h"
-#include "eval/trajectory.h"
-#include "render/ibr_renderer.h"
-#include "render/synthetic_model.h"
-#include "test_tracking_data.h"
+#include "algo/diminish/mesh_depth.h"
+#include "algo/diminish/relocalizer.h"
+#include "algo/diminish/synthesis_tracker.h"
+#include "algo/eval/trajectory.h"
+#include "algo/render/ibr_renderer.h"
+#include "algo/render/synthetic_model.h"
+#include "tests/unit/diminish/test_tracking_data.h"
+#include "tests/unit/render/gpu_test_support.h"
 
 using namespace diminish;
 using namespace diminish::test;

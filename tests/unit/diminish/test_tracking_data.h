@@ -17,11 +17,11 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
 
-#include "capture/capture_session.h"
-#include "core/camera_intrinsics.h"
-#include "core/pose.h"
-#include "eval/trajectory.h"
-#include "model/textured_model.h"
+#include "algo/capture/capture_session.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/eval/trajectory.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish::test {
 

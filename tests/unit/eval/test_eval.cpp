@@ -17,11 +17,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "eval/box_placement.h"
-#include "eval/dr_metrics.h"
-#include "eval/lighting.h"
-#include "eval/occluder.h"
+#include "algo/eval/box_placement.h"
+#include "algo/eval/dr_metrics.h"
+#include "algo/eval/lighting.h"
+#include "algo/eval/occluder.h"
+#include "hal/camera/datasets/readers.h"
 
 using namespace diminish;
 using namespace diminish::eval;

@@ -4,9 +4,9 @@
 
 #include <poll.h>
 
-#include "diminish/build_config.h"
-#include "gpio/open_button_source.h"
-#include "gpio/press_classifier.h"
+#include "generated/build_config.h"
+#include "hal/gpio/open_button_source.h"
+#include "hal/gpio/press_classifier.h"
 
 namespace diminish::hal {
 namespace {

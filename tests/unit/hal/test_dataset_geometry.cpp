@@ -10,8 +10,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "hal_test_support.h"
+#include "hal/camera/datasets/readers.h"
+#include "tests/unit/hal/hal_test_support.h"
 
 using namespace diminish;
 using namespace diminish::hal;

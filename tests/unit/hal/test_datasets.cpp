@@ -6,8 +6,8 @@
 #include <cmath>
 #include <set>
 
-#include "camera/datasets/readers.h"
-#include "hal_test_support.h"
+#include "hal/camera/datasets/readers.h"
+#include "tests/unit/hal/hal_test_support.h"
 
 using namespace diminish;
 using namespace diminish::hal;

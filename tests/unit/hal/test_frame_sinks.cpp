@@ -12,10 +12,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/replay/open_replay_source.h"
-#include "hal_test_support.h"
-#include "output/file/file_sinks.h"
-#include "output/open_frame_sink.h"
+#include "hal/camera/replay/open_replay_source.h"
+#include "hal/output/file/file_sinks.h"
+#include "hal/output/open_frame_sink.h"
+#include "tests/unit/hal/hal_test_support.h"
 
 using namespace diminish;
 using namespace diminish::hal;

@@ -4,9 +4,9 @@
 
 #include <filesystem>
 
-#include "camera/libcamera/open_libcamera_source.h"
-#include "diminish/build_config.h"
-#include "output/kms/open_kms_sink.h"
+#include "generated/build_config.h"
+#include "hal/camera/libcamera/open_libcamera_source.h"
+#include "hal/output/kms/open_kms_sink.h"
 
 namespace diminish::hal {
 namespace {

@@ -7,8 +7,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "common/pixel_conversion.h"
-#include "hal_test_support.h"
+#include "hal/common/pixel_conversion.h"
+#include "tests/unit/hal/hal_test_support.h"
 
 using namespace diminish::hal;
 using diminish::Result;

@@ -11,8 +11,8 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "camera/replay/open_replay_source.h"
-#include "hal_test_support.h"
+#include "hal/camera/replay/open_replay_source.h"
+#include "tests/unit/hal/hal_test_support.h"
 
 using namespace diminish;
 using namespace diminish::hal;

@@ -8,7 +8,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "hal_test_support.h"
+#include "tests/unit/hal/hal_test_support.h"
 
 using diminish::test::datasetFixture;
 using diminish::test::sharedData;

@@ -4,10 +4,10 @@
 
 #include <chrono>
 
-#include "camera/open_camera_source.h"
-#include "diminish/build_config.h"
+#include "generated/build_config.h"
+#include "hal/camera/open_camera_source.h"
 #if DIMINISH_HAVE_V4L2
-#include "camera/v4l2/v4l2_source.h"
+#include "hal/camera/v4l2/v4l2_source.h"
 #endif
 
 using namespace diminish;

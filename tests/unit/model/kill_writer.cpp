@@ -6,8 +6,8 @@
 #include <cstdlib>
 #include <string>
 
-#include "model/model_store.h"
-#include "model_test_support.h"
+#include "algo/model/model_store.h"
+#include "tests/unit/model/model_test_support.h"
 
 int main(int argc, char** argv) {
   if (argc != 3) {

@@ -18,8 +18,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "model/model_store.h"
-#include "model/textured_model.h"
+#include "algo/model/model_store.h"
+#include "algo/model/textured_model.h"
 
 namespace diminish::test {
 

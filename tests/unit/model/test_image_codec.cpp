@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
 
-#include "model/image_codec.h"
-#include "model_test_support.h"
+#include "algo/model/image_codec.h"
+#include "tests/unit/model/model_test_support.h"
 
 namespace diminish {
 namespace {

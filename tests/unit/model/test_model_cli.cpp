@@ -3,8 +3,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "model/model_schema.h"
-#include "model_test_support.h"
+#include "algo/model/model_schema.h"
+#include "tests/unit/model/model_test_support.h"
 
 namespace diminish {
 namespace {

@@ -4,9 +4,9 @@
 
 #include <random>
 
-#include "model/model_schema.h"
-#include "model/model_store.h"
-#include "model_test_support.h"
+#include "algo/model/model_schema.h"
+#include "algo/model/model_store.h"
+#include "tests/unit/model/model_test_support.h"
 
 namespace diminish {
 namespace {

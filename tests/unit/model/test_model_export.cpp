@@ -6,9 +6,9 @@
 #include <map>
 #include <sstream>
 
-#include "model/model_export.h"
-#include "model/model_store.h"
-#include "model_test_support.h"
+#include "algo/model/model_export.h"
+#include "algo/model/model_store.h"
+#include "tests/unit/model/model_test_support.h"
 
 namespace diminish {
 namespace {

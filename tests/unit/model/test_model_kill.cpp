@@ -12,8 +12,8 @@
 #include <random>
 #include <thread>
 
-#include "model/model_store.h"
-#include "model_test_support.h"
+#include "algo/model/model_store.h"
+#include "tests/unit/model/model_test_support.h"
 
 namespace diminish {
 namespace {

@@ -1,6 +1,6 @@
 #include <gtest/gtest.h>
 
-#include "model/textured_model.h"
+#include "algo/model/textured_model.h"
 
 using namespace diminish;
 

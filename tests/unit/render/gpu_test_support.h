@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 
-#include "gpu/gpu_context.h"
+#include "hal/gpu/gpu_context.h"
 
 namespace diminish::test {
 

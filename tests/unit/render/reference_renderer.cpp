@@ -1,4 +1,4 @@
-#include "reference_renderer.h"
+#include "tests/unit/render/reference_renderer.h"
 
 #include <algorithm>
 #include <cmath>

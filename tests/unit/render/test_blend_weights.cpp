@@ -5,9 +5,9 @@
 #include <random>
 #include <set>
 
-#include "render/blend_weights.h"
-#include "render/fan_camera_selector.h"
-#include "render/synthetic_model.h"
+#include "algo/render/blend_weights.h"
+#include "algo/render/fan_camera_selector.h"
+#include "algo/render/synthetic_model.h"
 
 using namespace diminish;
 

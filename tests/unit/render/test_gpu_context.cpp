@@ -5,8 +5,8 @@
 
 #include <thread>
 
-#include "gpu/gpu_context.h"
-#include "gpu_test_support.h"
+#include "hal/gpu/gpu_context.h"
+#include "tests/unit/render/gpu_test_support.h"
 
 using namespace diminish;
 

@@ -19,10 +19,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "camera/datasets/readers.h"
-#include "capture/offline_build.h"
-#include "gpu_test_support.h"
-#include "render/ibr_renderer.h"
+#include "algo/capture/offline_build.h"
+#include "algo/render/ibr_renderer.h"
+#include "hal/camera/datasets/readers.h"
+#include "tests/unit/render/gpu_test_support.h"
 
 using namespace diminish;
 

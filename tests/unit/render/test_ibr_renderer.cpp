@@ -11,11 +11,11 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "gpu_test_support.h"
-#include "reference_renderer.h"
-#include "render/ibr_renderer.h"
-#include "render/keyframe_layer_cache.h"  // private to algo/render; its tests may look inside
-#include "render/synthetic_model.h"
+#include "algo/render/ibr_renderer.h"
+#include "algo/render/keyframe_layer_cache.h"  // private to algo/render; its tests may look inside
+#include "algo/render/synthetic_model.h"
+#include "tests/unit/render/gpu_test_support.h"
+#include "tests/unit/render/reference_renderer.h"
 
 using namespace diminish;
 

@@ -2,7 +2,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "synth/synthetic_scene.h"
+#include "tools/synth/synthetic_scene.h"
 
 using namespace diminish;
 
