@@ -8,6 +8,7 @@
 #include "config/option_mapping.h"
 #include "hal/camera/datasets/readers.h"
 #include "hal/camera/open_camera_source.h"
+#include "hal/common/monotonic_clock.h"
 #include "hal/gpu/gpu_context.h"
 #include "hal/output/frame_sink.h"
 #include "hal/output/open_frame_sink.h"
@@ -18,9 +19,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-int64_t nowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
-}
 
 std::unique_ptr<hal::FrameSink> openSink(const std::string& spec, uint64_t max_file_bytes, std::string& error) {
   hal::OutputLimits limits;
@@ -64,7 +62,7 @@ Engine::Engine(EngineConfig config, EventLoop& loop, EngineListener& listener)
 Engine::~Engine() { stop(); }
 
 void Engine::start() {
-  render_heartbeat_ns_ = nowNs();
+  render_heartbeat_ns_ = hal::monotonicNowNs();
   render_thread_ = std::thread([this] { renderLoop(); });
   capture_thread_ = std::thread([this] { captureLoop(); });
 }
@@ -110,7 +108,7 @@ std::string Engine::gpuDescription() const {
   return gpu_description_;
 }
 bool Engine::renderAlive(std::chrono::milliseconds within) const {
-  return nowNs() - render_heartbeat_ns_.load() < std::chrono::duration_cast<std::chrono::nanoseconds>(within).count();
+  return hal::monotonicNowNs() - render_heartbeat_ns_.load() < std::chrono::duration_cast<std::chrono::nanoseconds>(within).count();
 }
 
 // ---- capture thread ----
@@ -432,7 +430,7 @@ void Engine::renderLoop() {
 
   ImageFrame incoming;
   while (!quit_) {
-    render_heartbeat_ns_ = nowNs();
+    render_heartbeat_ns_ = hal::monotonicNowNs();
     std::deque<std::function<void(RenderState&)>> tasks;
     {
       std::lock_guard lock(tasks_mutex_);
