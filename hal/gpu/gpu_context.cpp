@@ -391,26 +391,23 @@ bool GpuContext::hasEglExtension(std::string_view name) const {
   return hasWord(impl_->display_extensions.c_str(), name) || hasWord(impl_->client_extensions.c_str(), name);
 }
 
-bool GpuContext::makeCurrent(std::string* why) {
+Result<void> GpuContext::makeCurrent() {
   const std::thread::id me = std::this_thread::get_id();
   std::thread::id expected{};
   if (impl_->owner.load() == me) {
     // Ours, but another context may have been made current here since (creating one does).
-    if (eglGetCurrentContext() == impl_->context) return true;
-    if (eglMakeCurrent(impl_->display, EGL_NO_SURFACE, EGL_NO_SURFACE, impl_->context)) return true;
-    if (why) *why = eglFailure("eglMakeCurrent");
-    return false;
+    if (eglGetCurrentContext() == impl_->context) return {};
+    if (eglMakeCurrent(impl_->display, EGL_NO_SURFACE, EGL_NO_SURFACE, impl_->context)) return {};
+    return Failure{eglFailure("eglMakeCurrent")};
   }
   if (!impl_->owner.compare_exchange_strong(expected, me)) {
-    if (why) *why = "the GPU context is current on another thread; release() it there first";
-    return false;
+    return Failure{"the GPU context is current on another thread; release() it there first"};
   }
   if (!eglMakeCurrent(impl_->display, EGL_NO_SURFACE, EGL_NO_SURFACE, impl_->context)) {
     impl_->owner = std::thread::id{};
-    if (why) *why = eglFailure("eglMakeCurrent");
-    return false;
+    return Failure{eglFailure("eglMakeCurrent")};
   }
-  return true;
+  return {};
 }
 
 void GpuContext::release() {

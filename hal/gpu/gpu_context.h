@@ -55,7 +55,7 @@ class GpuContext {
 
   // Makes the context current on the calling thread. False (with `why`) when another thread
   // still holds it or EGL refuses.
-  bool makeCurrent(std::string* why = nullptr);
+  Result<void> makeCurrent();
   // Releases it from the calling thread (no-op when this thread does not hold it).
   void release();
   bool isCurrentOnThisThread() const;

@@ -52,9 +52,8 @@ const HeldOut& heldOut() {
       h.why_not = video.why_not;
       return h;
     }
-    std::string why;
-    if (!gpuContext().makeCurrent(&why)) {
-      h.why_not = why;
+    if (const Result<void> current = gpuContext().makeCurrent(); !current) {
+      h.why_not = current.error();
       return h;
     }
     h.camera = video.intrinsics;
@@ -106,8 +105,8 @@ class DiminishLoop : public ::testing::Test {
   void SetUp() override {
     const HeldOut& h = heldOut();
     if (!h.why_not.empty()) GTEST_SKIP() << h.why_not;
-    std::string why;
-    ASSERT_TRUE(gpuContext().makeCurrent(&why)) << why;
+    const Result<void> current = gpuContext().makeCurrent();
+    ASSERT_TRUE(current) << current.error();
     undistort_.emplace(h.camera);
   }
   cv::Mat undistorted(const cv::Mat& raw) {

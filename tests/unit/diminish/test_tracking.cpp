@@ -120,8 +120,8 @@ double median(std::vector<double> v) {
 class GpuTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string why;
-    ASSERT_TRUE(gpuContext().makeCurrent(&why)) << why;
+    const Result<void> current = gpuContext().makeCurrent();
+    ASSERT_TRUE(current) << current.error();
   }
 };
 class MeshDepthGl : public GpuTest {};

@@ -64,7 +64,11 @@ TEST(GpuContext, OneThreadOwnsIt) {
   ASSERT_TRUE(context.isCurrentOnThisThread());
   std::string why;
   bool other_got_it = true;
-  std::thread([&] { other_got_it = context.makeCurrent(&why); }).join();
+  std::thread([&] {
+    const Result<void> current = context.makeCurrent();
+    other_got_it = current.ok();
+    why = current.error();
+  }).join();
   EXPECT_FALSE(other_got_it);
   EXPECT_NE(why.find("another thread"), std::string::npos) << why;
   // Handed over: released here, taken there, then given back.
@@ -72,11 +76,14 @@ TEST(GpuContext, OneThreadOwnsIt) {
   EXPECT_FALSE(context.isCurrentOnThisThread());
   bool drew = false;
   std::thread([&] {
-    if (!context.makeCurrent(&why)) return;
+    const Result<void> current = context.makeCurrent();
+    why = current.error();
+    if (!current) return;
     drew = glGetString(GL_RENDERER) != nullptr;
     context.release();
   }).join();
   EXPECT_TRUE(drew) << why;
-  ASSERT_TRUE(context.makeCurrent(&why)) << why;
+  const Result<void> back = context.makeCurrent();
+  ASSERT_TRUE(back) << back.error();
   EXPECT_TRUE(context.isCurrentOnThisThread());
 }

@@ -249,8 +249,8 @@ void printTable(const std::string& name, const RealModel& model, const std::vect
 class IbrRealData : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string why;
-    ASSERT_TRUE(test::gpuContext().makeCurrent(&why)) << why;
+    const Result<void> current = test::gpuContext().makeCurrent();
+    ASSERT_TRUE(current) << current.error();
   }
 };
 

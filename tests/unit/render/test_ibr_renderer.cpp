@@ -24,8 +24,8 @@ namespace {
 class IbrRendererTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string why;
-    ASSERT_TRUE(test::gpuContext().makeCurrent(&why)) << why;
+    const Result<void> current = test::gpuContext().makeCurrent();
+    ASSERT_TRUE(current) << current.error();
   }
 };
 
