@@ -1,23 +1,10 @@
 #include "daemon/command_table.h"
 
 #include <cmath>
-#include <stdexcept>
 
 #include <nlohmann/json.hpp>
 
 namespace diminish::daemon {
-
-const char* toString(FieldType type) {
-  switch (type) {
-    case FieldType::String: return "string";
-    case FieldType::Number: return "number";
-    case FieldType::Integer: return "integer";
-    case FieldType::Flag: return "true/false";
-    case FieldType::Vector3: return "[x, y, z]";
-    case FieldType::Json: return "JSON";
-  }
-  return "?";
-}
 
 namespace {
 
@@ -131,12 +118,6 @@ const CommandSpec* findCommand(std::string_view name) {
   for (const CommandSpec& spec : commandTable())
     if (spec.name == name) return &spec;
   return nullptr;
-}
-
-const CommandSpec& commandSpec(Command id) {
-  for (const CommandSpec& spec : commandTable())
-    if (spec.id == id) return spec;
-  throw std::logic_error("a command missing from the table");
 }
 
 std::string requestFieldError(const CommandSpec& spec, const nlohmann::json& request) {

@@ -33,7 +33,6 @@ enum class FieldType {
   Vector3,  // [x, y, z] of finite numbers; diminishctl takes X,Y,Z
   Json,     // an object or an array, checked by the command itself; diminishctl takes JSON text
 };
-const char* toString(FieldType type);
 
 struct CommandField {
   std::string name;      // in the request
@@ -57,7 +56,6 @@ struct CommandSpec {
 const std::vector<CommandSpec>& commandTable();
 // Null when there is no command of that name.
 const CommandSpec* findCommand(std::string_view name);
-const CommandSpec& commandSpec(Command id);
 
 // Checks `request`'s fields against `spec`: each field present has its type, each required one is
 // there. Fields the command does not know are left alone (a newer client may send more). Empty

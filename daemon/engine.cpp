@@ -19,18 +19,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-
-std::unique_ptr<hal::FrameSink> openSink(const std::string& spec, uint64_t max_file_bytes, std::string& error) {
-  hal::OutputLimits limits;
-  limits.max_file_bytes = max_file_bytes;
-  auto sink = hal::openFrameSink(spec, limits);
-  if (!sink) {
-    error = sink.error();
-    return nullptr;
-  }
-  return std::move(*sink);
-}
-
 }  // namespace
 
 struct Engine::RenderState {
@@ -418,11 +406,14 @@ void Engine::renderLoop() {
     notify([why](EngineListener& l) { l.onGpu(false, why); });
   }
   {
-    std::string error;
-    s.sink = openSink(config_.output, config_.output_max_bytes, error);
-    if (!s.sink) {
+    hal::OutputLimits limits;
+    limits.max_file_bytes = config_.output_max_bytes;
+    Result<std::unique_ptr<hal::FrameSink>> opened = hal::openFrameSink(config_.output, limits);
+    if (!opened) {
+      const std::string error = opened.error();
       notify([error](EngineListener& l) { l.onOutputError(error); });
     } else {
+      s.sink = std::move(*opened);
       std::lock_guard lock(info_mutex_);
       output_description_ = s.sink->describe();
     }

@@ -82,7 +82,6 @@ TEST(CommandTable, EachCommandOnceWithItsOwnIdAndCliWords) {
     EXPECT_TRUE(names.insert(spec.name).second) << spec.name;
     EXPECT_TRUE(ids.insert(spec.id).second) << spec.name;
     EXPECT_TRUE(cli.insert(spec.cli).second) << spec.cli;
-    EXPECT_EQ(&commandSpec(spec.id), &spec);
     EXPECT_EQ(findCommand(spec.name), &spec);
   }
   EXPECT_EQ(findCommand("no.such.command"), nullptr);
