@@ -6,6 +6,8 @@
 #include <memory>
 #include <utility>
 
+#include <opencv2/core/hal/hal.hpp>
+#include <opencv2/flann.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "algo/capture/feature_tracking.h"
@@ -46,40 +48,74 @@ double correlation(const cv::Mat& a, const cv::Mat& b, const cv::Mat& weight) {
 
 Relocalizer::Relocalizer(const TrackingOptions& options)
     : options_(options),
-      orb_(cv::ORB::create(std::max(1, options.orb_features) * kOversampling)),
       roi_kernel_(options.roi_margin_px > 0 ? cv::getStructuringElement(
                                                   cv::MORPH_RECT, cv::Size(2 * options.roi_margin_px + 1, 2 * options.roi_margin_px + 1))
-                                            : cv::Mat()) {}
+                                            : cv::Mat()) {
+  if (binary()) {
+    detector_ = cv::ORB::create(featureBudget() * kOrbOversampling);
+  } else {
+    detector_ = cv::SIFT::create(featureBudget() * kSiftOversampling, 3, options.sift_contrast_threshold);
+  }
+}
+
+int Relocalizer::featureBudget() const {
+  return std::max(1, binary() ? options_.orb_features : options_.sift_features);
+}
+
+cv::Ptr<cv::DescriptorMatcher> Relocalizer::makeMatcher() const {
+  if (binary()) return cv::makePtr<cv::BFMatcher>(cv::NORM_HAMMING);
+  // Randomised k-d trees: an exhaustive L2 search of 128 floats against tens of thousands of
+  // keyframe features would take most of the time budget.
+  return cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
+                                            cv::makePtr<cv::flann::SearchParams>(64));
+}
+
+double Relocalizer::descriptorDistance(const cv::Mat& a, int row_a, const cv::Mat& b, int row_b) const {
+  if (binary()) return cv::hal::normHamming(a.ptr<uchar>(row_a), b.ptr<uchar>(row_b), a.cols);
+  return std::sqrt(cv::hal::normL2Sqr_(a.ptr<float>(row_a), b.ptr<float>(row_b), a.cols));
+}
 
 void Relocalizer::detectSpread(const cv::Mat& grey, const cv::Mat& mask, std::vector<cv::KeyPoint>& keypoints,
                                cv::Mat& descriptors) {
-  // ORB keeps the strongest features of the whole image. A strongly textured object (the
-  // object to diminish itself: eval's pasted box took ~200 of 1000 features on dino and left
+  // A detector keeps the strongest features of the whole image. A strongly textured object (the
+  // object to diminish itself: eval's pasted box took ~200 of 1000 ORB features on dino and left
   // the dinosaur a third of the matches it needs) then starves the rest of the scene. So more
   // are detected, and the budget is dealt out over a grid of cells in turns, strongest first.
-  orb_->detect(grey, detected_, mask);
+  if (binary()) {
+    detector_->detect(grey, detected_, mask);
+  } else {
+    detector_->detectAndCompute(grey, mask, detected_, detected_descriptors_);  // one pyramid for both
+  }
   const int cell = std::max(32, std::min(grey.cols, grey.rows) / 3);
   const int columns = (grey.cols + cell - 1) / cell, rows = (grey.rows + cell - 1) / cell;
   cells_.resize(size_t(columns * rows));
   for (auto& c : cells_) c.clear();
-  for (const cv::KeyPoint& k : detected_) {
+  for (size_t i = 0; i < detected_.size(); ++i) {
+    const cv::KeyPoint& k = detected_[i];
     const int x = std::clamp(int(k.pt.x) / cell, 0, columns - 1), y = std::clamp(int(k.pt.y) / cell, 0, rows - 1);
-    cells_[size_t(y * columns + x)].push_back(&k);
+    cells_[size_t(y * columns + x)].push_back(i);
   }
   for (auto& c : cells_)
-    std::sort(c.begin(), c.end(), [](const cv::KeyPoint* a, const cv::KeyPoint* b) { return a->response > b->response; });
-  keypoints.clear();
-  const size_t budget = size_t(std::max(1, options_.orb_features));
-  for (size_t turn = 0; keypoints.size() < budget; ++turn) {
+    std::sort(c.begin(), c.end(), [&](size_t a, size_t b) { return detected_[a].response > detected_[b].response; });
+  chosen_.clear();
+  const size_t budget = size_t(featureBudget());
+  for (size_t turn = 0; chosen_.size() < budget; ++turn) {
     bool any = false;
     for (const auto& c : cells_)
-      if (turn < c.size() && keypoints.size() < budget) {
-        keypoints.push_back(*c[turn]);
+      if (turn < c.size() && chosen_.size() < budget) {
+        chosen_.push_back(c[turn]);
         any = true;
       }
     if (!any) break;
   }
-  orb_->compute(grey, keypoints, descriptors);
+  keypoints.clear();
+  for (size_t i : chosen_) keypoints.push_back(detected_[i]);
+  if (binary()) {
+    detector_->compute(grey, keypoints, descriptors);  // drops those too close to the border
+  } else {
+    descriptors.create(int(chosen_.size()), detected_descriptors_.cols, detected_descriptors_.type());
+    for (size_t r = 0; r < chosen_.size(); ++r) detected_descriptors_.row(int(chosen_[r])).copyTo(descriptors.row(int(r)));
+  }
 }
 
 void Relocalizer::makeThumbnail(const cv::Mat& grey, const cv::Mat& exclude, cv::Mat& thumbnail, cv::Mat& weight) {
@@ -143,7 +179,7 @@ void Relocalizer::build(const TexturedModel& model) {
   entries_.clear();
   stats_ = {};
   std::vector<std::pair<CameraIntrinsics, std::unique_ptr<ImageUndistorter>>> undistorters;
-  cv::Mat grey_buffer, undistorted, depth_mask, unused_weight;
+  cv::Mat grey_buffer, undistorted, depth_mask, unused_weight, rim_distance;
   std::vector<KeyframeFeatures> views;
   for (size_t k = 0; k < model.keyframes.size(); ++k) {
     const Keyframe& kf = model.keyframes[k];
@@ -166,6 +202,23 @@ void Relocalizer::build(const TexturedModel& model) {
     v.pose = kf.pose;
     v.k = pinhole.cameraMatrix();
     detectSpread(*grey, depth_mask, v.keypoints, v.descriptors);
+    if (options_.relocalization_rim_margin > 0 && !v.keypoints.empty()) {
+      // Features at the rim of the model's coverage are most often on an occluding contour (an
+      // object against its background): where they are depends on the viewpoint, so they are not
+      // one 3D point, and placed as one they pull the pose towards the keyframe's viewpoint.
+      cv::distanceTransform(depth_mask, rim_distance, cv::DIST_L2, 3);
+      std::vector<cv::KeyPoint> kept;
+      cv::Mat kept_descriptors;
+      for (size_t i = 0; i < v.keypoints.size(); ++i) {
+        const cv::KeyPoint& kp = v.keypoints[i];
+        const int x = std::clamp(int(kp.pt.x + 0.5f), 0, rim_distance.cols - 1), y = std::clamp(int(kp.pt.y + 0.5f), 0, rim_distance.rows - 1);
+        if (rim_distance.at<float>(y, x) < options_.relocalization_rim_margin * std::max(2.0f, kp.size / 2)) continue;
+        kept.push_back(kp);
+        kept_descriptors.push_back(v.descriptors.row(int(i)));
+      }
+      v.keypoints.swap(kept);
+      v.descriptors = kept_descriptors;
+    }
     const CameraToWorld to_world = kf.pose.inverse();
     v.mesh_point.assign(v.keypoints.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
     for (size_t i = 0; i < v.keypoints.size(); ++i) {
@@ -202,6 +255,10 @@ void Relocalizer::build(const TexturedModel& model) {
   std::vector<Eigen::Vector2d> normalised;
   std::vector<Eigen::Vector3d> point;
   std::vector<char> placed;
+  std::vector<cv::Ptr<cv::DescriptorMatcher>> view_matchers(views.size());  // trained on each view's features
+  std::vector<int> view_entry(views.size(), -1);
+  std::vector<std::vector<size_t>> entry_neighbours;  // per entry: the views it was matched with
+  std::vector<double> depths;                         // of the placed points, in their keyframes
   const auto errorIn = [&](size_t view, const cv::Point2f& pixel, const Eigen::Vector3d& x) {
     const KeyframeFeatures& v = views[view];
     if (!(v.pose.apply(x).z() > 0)) return std::numeric_limits<double>::infinity();
@@ -224,8 +281,13 @@ void Relocalizer::build(const TexturedModel& model) {
       if (va.descriptors.empty()) break;
       const KeyframeFeatures& vb = views[b];
       const Eigen::Matrix3d f = fundamental(va, vb);
+      if (!view_matchers[b]) {
+        view_matchers[b] = makeMatcher();
+        view_matchers[b]->add(std::vector<cv::Mat>{vb.descriptors});
+        view_matchers[b]->train();
+      }
       knn.clear();
-      matcher_.knnMatch(va.descriptors, vb.descriptors, knn, 2);
+      view_matchers[b]->knnMatch(va.descriptors, knn, 2);
       for (const auto& m : knn) {
         if (m.empty()) continue;
         if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
@@ -266,7 +328,7 @@ void Relocalizer::build(const TexturedModel& model) {
         placed[i] = 2;
         continue;
       }
-      if (!finite(va.mesh_point[i])) continue;
+      if (!options_.relocalization_mesh_depth_points || !finite(va.mesh_point[i])) continue;
       for (const Seen& o : seen[i])
         if (errorIn(o.view, o.pixel, va.mesh_point[i]) <= max_error) {
           point[i] = va.mesh_point[i];
@@ -281,11 +343,40 @@ void Relocalizer::build(const TexturedModel& model) {
       (placed[i] == 2 ? stats_.triangulated : stats_.mesh_confirmed)++;
       entry.points.emplace_back(float(point[i].x()), float(point[i].y()), float(point[i].z()));
       entry.descriptors.push_back(va.descriptors.row(int(i)));
+      depths.push_back(va.pose.apply(point[i]).z());
     }
     stats_.unconfirmed += va.keypoints.size() - entry.points.size();
     if (int(entry.points.size()) < options_.min_relocalization_inliers) continue;
     makeThumbnail(va.grey, cv::Mat(), entry.thumbnail, unused_weight);
+    view_entry[a] = int(entries_.size());
+    entry_neighbours.emplace_back();
+    for (const auto& n : nearest) entry_neighbours.back().push_back(n.second);
     entries_.push_back(std::move(entry));
+  }
+  for (size_t e = 0; e < entries_.size(); ++e)
+    for (size_t view : entry_neighbours[e])
+      if (view_entry[view] >= 0) entries_[e].neighbours.push_back(view_entry[view]);
+
+  // One point seen from several keyframes is triangulated in each a little differently: within
+  // a few tenths of a percent of its depth at these baselines. 2% of the median depth tells such
+  // copies from another point with a similar descriptor.
+  if (!depths.empty()) {
+    std::nth_element(depths.begin(), depths.begin() + long(depths.size() / 2), depths.end());
+    point_tolerance_ = 0.02 * depths[depths.size() / 2];
+  }
+  // The index of every entry's features, for the votes.
+  index_ = makeMatcher();
+  owner_.clear();
+  std::vector<cv::Mat> all;
+  for (size_t e = 0; e < entries_.size(); ++e) {
+    for (int r = 0; r < entries_[e].descriptors.rows; ++r) owner_.emplace_back(int(e), r);
+    all.push_back(entries_[e].descriptors);
+  }
+  if (!all.empty()) {
+    cv::Mat joined;
+    cv::vconcat(all, joined);
+    index_->add(std::vector<cv::Mat>{joined});
+    index_->train();
   }
 }
 
@@ -313,15 +404,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     return result;
   }
 
-  // ---- Retrieval: the keyframes whose thumbnails correlate best with the live frame's ----
-  makeThumbnail(live_grey, exclude, thumbnail_, weight_);
-  scores_.clear();
-  for (size_t i = 0; i < entries_.size(); ++i) scores_.emplace_back(correlation(entries_[i].thumbnail, thumbnail_, weight_), i);
-  const size_t wanted = std::min(entries_.size(), size_t(std::max(1, options_.retrieval_candidates)));
-  std::partial_sort(scores_.begin(), scores_.begin() + wanted, scores_.end(),
-                    [](const auto& a, const auto& b) { return a.first > b.first; });
-
-  // ---- ORB in the live frame, away from the excluded region ----
+  // ---- Features in the live frame, away from the excluded region ----
   if (exclude.empty()) {
     feature_mask_.release();
   } else {
@@ -335,13 +418,10 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
   detectSpread(live_grey, feature_mask_, keypoints_, descriptors_);
   result.corners = int(keypoints_.size());
   if (result.corners < options_.min_relocalization_inliers) {
-    result.failure = "too few ORB features in the live frame";
+    result.failure = "too few features in the live frame";
     return result;
   }
 
-  // ---- Per candidate: ratio-test matches to its 3D points, EPnP + RANSAC, refinement, gate;
-  // then all the candidates' matches together (a view between two keyframes, as in the middle
-  // of a gap, shares part of the scene with each, and enough with neither alone) ----
   PoseSolver::Gate gate;
   gate.reprojection_px = options_.relocalization_reprojection_px;
   gate.iterations = options_.relocalization_ransac_iterations;
@@ -358,45 +438,229 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       have_best = true;
     }
   };
-  pooled_.assign(keypoints_.size(), {});
-  for (size_t c = 0; c < wanted; ++c) {
-    const Entry& entry = entries_[scores_[c].second];
-    candidates_.push_back(entry.keyframe);
-    knn_.clear();  // knnMatch appends
-    matcher_.knnMatch(descriptors_, entry.descriptors, knn_, 2);
-    object_.clear();
-    image_.clear();
-    for (const auto& m : knn_) {
-      if (m.empty()) continue;
-      if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
-      object_.push_back(entry.points[size_t(m[0].trainIdx)]);
-      image_.push_back(keypoints_[size_t(m[0].queryIdx)].pt);
-      Pooled& pooled = pooled_[size_t(m[0].queryIdx)];  // per live feature, the closest descriptor
-      if (int(m[0].distance) < pooled.distance) pooled = {int(m[0].distance), entry.points[size_t(m[0].trainIdx)]};
-    }
-    TrackingResult attempt;
-    attempt.corners = result.corners;
-    attempt.tracked = int(object_.size());
-    attempt.keyframe = entry.keyframe;
-    solver_.solve(object_, image_, k, nullptr, gate, attempt);
-    keepBetter(attempt);
-  }
-  if (wanted > 1) {
-    object_.clear();
-    image_.clear();
-    for (size_t q = 0; q < pooled_.size(); ++q)
-      if (pooled_[q].distance < Pooled{}.distance) {
-        object_.push_back(pooled_[q].point);
-        image_.push_back(keypoints_[q].pt);
+  const auto attempt = [&](int keyframe, const WorldToCamera* guess, const PoseSolver::Gate& with) {
+    TrackingResult a;
+    a.corners = result.corners;
+    a.tracked = int(object_.size());
+    a.keyframe = keyframe;
+    solver_.solve(object_, image_, k, guess, with, a);
+    keepBetter(a);
+    return a;
+  };
+
+  const size_t wanted = std::min(entries_.size(), size_t(std::max(1, options_.retrieval_candidates)));
+  use_.assign(entries_.size(), 0);
+  if (options_.retrieval == TrackingOptions::Retrieval::Voting) {
+    // ---- Votes of the nearest descriptors among all keyframes; the matches to the best-voted
+    // keyframes and their neighbours, pooled ----
+    retrieveByVotes(wanted);
+    if (candidates_.empty()) return result;
+    attempt(candidates_.front(), nullptr, gate);
+  } else {
+    // ---- Thumbnails: per candidate, ratio-test matches to its 3D points, EPnP + RANSAC; then
+    // all the candidates' matches together (a view between two keyframes, as in the middle of a
+    // gap, shares part of the scene with each, and enough with neither alone) ----
+    retrieveByThumbnails(live_grey, exclude, wanted);
+    pooled_.assign(keypoints_.size(), {});
+    for (size_t c = 0; c < wanted; ++c) {
+      const size_t e = scores_[c].second;
+      const Entry& entry = entries_[e];
+      knn_.clear();  // knnMatch appends
+      cv::BFMatcher(binary() ? cv::NORM_HAMMING : cv::NORM_L2).knnMatch(descriptors_, entry.descriptors, knn_, 2);
+      object_.clear();
+      image_.clear();
+      for (const auto& m : knn_) {
+        if (m.empty()) continue;
+        if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
+        object_.push_back(entry.points[size_t(m[0].trainIdx)]);
+        image_.push_back(keypoints_[size_t(m[0].queryIdx)].pt);
+        Pooled& pooled = pooled_[size_t(m[0].queryIdx)];  // per live feature, the closest descriptor
+        if (m[0].distance < pooled.distance) pooled = {m[0].distance, entry.points[size_t(m[0].trainIdx)]};
       }
-    TrackingResult attempt;
-    attempt.corners = result.corners;
-    attempt.tracked = int(object_.size());
-    attempt.keyframe = candidates_.front();
-    solver_.solve(object_, image_, k, nullptr, gate, attempt);
-    keepBetter(attempt);
+      attempt(entry.keyframe, nullptr, gate);
+    }
+    if (wanted > 1) {
+      object_.clear();
+      image_.clear();
+      for (size_t q = 0; q < pooled_.size(); ++q)
+        if (std::isfinite(pooled_[q].distance)) {
+          object_.push_back(pooled_[q].point);
+          image_.push_back(keypoints_[q].pt);
+        }
+      attempt(candidates_.front(), nullptr, gate);
+    }
+  }
+
+  // ---- Guided search: the candidates' (and their neighbours') points projected with the best
+  // pose so far, matched near where they land, solved again: twice, the second time closer ----
+  if (options_.relocalization_guided_search && result.inliers >= 6) {
+    for (size_t c = 0; c < candidates_.size() && c < wanted; ++c) {
+      const auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& e) { return e.keyframe == candidates_[c]; });
+      const size_t e = size_t(it - entries_.begin());
+      use_[e] = 1;
+      for (int n : entries_[e].neighbours) use_[size_t(n)] = 1;
+    }
+    const int keyframe = result.keyframe;
+    const WorldToCamera first = result.pose;
+    // Near a right pose most of the guided matches agree with it (measured: 0.6-0.95 of them);
+    // near a wrong one, only the few the search let in by chance.
+    PoseSolver::Gate guided = gate;
+    guided.min_inlier_ratio = std::max(gate.min_inlier_ratio, options_.relocalization_guided_min_ratio);
+    guidedMatches(first, k, options_.relocalization_guided_radius_px);
+    const TrackingResult wide = attempt(keyframe, &first, guided);
+    if (wide.inliers >= 6 && options_.relocalization_final_px > 0) {
+      // Closer, and solved with only the points that agree within relocalization_final_px: the
+      // wide disc lets in points a few pixels off (features on contours, which move with the
+      // viewpoint), and many such pull the pose along the direction a narrow field of view
+      // leaves weakest (a turn about the object against a sideways shift).
+      PoseSolver::Gate tight = guided;
+      tight.reprojection_px = options_.relocalization_final_px;
+      guidedMatches(wide.pose, k, options_.relocalization_guided_radius_px / 2);
+      TrackingResult fine;
+      fine.corners = result.corners;
+      fine.tracked = int(object_.size());
+      fine.keyframe = keyframe;
+      solver_.solve(object_, image_, k, &wide.pose, tight, fine);
+      // The tight pose replaces the wide one when it passes and most of the wide one's inliers
+      // agree with it; where only a minority do (templeRing: 100 of ~300, and 1.0 deg off where
+      // the wide pose was 0.1), the bound cuts into the good points' own spread.
+      if (fine.ok && 2 * fine.inliers >= wide.inliers) result = fine;
+    }
   }
   return result;
+}
+
+void Relocalizer::retrieveByVotes(size_t wanted) {
+  // Each live feature's nearest descriptors among all the keyframes. One scene point is usually in
+  // several keyframes with nearly the same descriptor, so the ratio test compares the nearest with
+  // the nearest that is another point (farther than point_tolerance_); every keyframe that holds
+  // the point among the hits before that one gets the feature's vote.
+  const int k = int(std::min<size_t>(8, owner_.size()));
+  knn_.clear();
+  index_->knnMatch(descriptors_, knn_, k);
+  scores_.assign(entries_.size(), {0.0, 0});
+  for (size_t e = 0; e < entries_.size(); ++e) scores_[e].second = e;
+  pooled_.assign(keypoints_.size(), {});
+  const float tolerance2 = float(point_tolerance_ * point_tolerance_);
+  std::vector<char> voted(entries_.size(), 0);
+  std::vector<int> voters;
+  for (const auto& m : knn_) {
+    if (m.empty()) continue;
+    const auto [e0, r0] = owner_[size_t(m[0].trainIdx)];
+    const cv::Point3f p0 = entries_[size_t(e0)].points[size_t(r0)];
+    size_t same = 1;
+    bool distinct = false;
+    for (; same < m.size(); ++same) {
+      const auto [e, r] = owner_[size_t(m[same].trainIdx)];
+      const cv::Point3f d = entries_[size_t(e)].points[size_t(r)] - p0;
+      if (d.dot(d) > tolerance2) {
+        distinct = true;
+        break;
+      }
+    }
+    if (distinct && !(m[0].distance < options_.orb_ratio * m[same].distance)) continue;
+    voters.clear();
+    for (size_t i = 0; i < same; ++i) {
+      const int e = owner_[size_t(m[i].trainIdx)].first;
+      if (!voted[size_t(e)]) {
+        voted[size_t(e)] = 1;
+        voters.push_back(e);
+        scores_[size_t(e)].first += 1;
+      }
+    }
+    for (int e : voters) voted[size_t(e)] = 0;
+    pooled_[size_t(m[0].queryIdx)] = {m[0].distance, p0};
+  }
+  std::partial_sort(scores_.begin(), scores_.begin() + long(wanted), scores_.end(),
+                    [](const auto& a, const auto& b) { return a.first > b.first; });
+  candidates_.clear();
+  for (size_t c = 0; c < wanted; ++c) {
+    if (!(scores_[c].first > 0)) break;
+    const size_t e = scores_[c].second;
+    candidates_.push_back(entries_[e].keyframe);
+    use_[e] = 1;
+    for (int n : entries_[e].neighbours) use_[size_t(n)] = 1;
+  }
+  // The matches whose nearest hit is in a candidate or a neighbour of one.
+  object_.clear();
+  image_.clear();
+  for (const auto& m : knn_) {
+    if (m.empty()) continue;
+    const size_t q = size_t(m[0].queryIdx);
+    if (!std::isfinite(pooled_[q].distance) || !use_[size_t(owner_[size_t(m[0].trainIdx)].first)]) continue;
+    object_.push_back(pooled_[q].point);
+    image_.push_back(keypoints_[q].pt);
+  }
+}
+
+void Relocalizer::retrieveByThumbnails(const cv::Mat& live_grey, const cv::Mat& exclude, size_t wanted) {
+  makeThumbnail(live_grey, exclude, thumbnail_, weight_);
+  scores_.clear();
+  for (size_t i = 0; i < entries_.size(); ++i) scores_.emplace_back(correlation(entries_[i].thumbnail, thumbnail_, weight_), i);
+  std::partial_sort(scores_.begin(), scores_.begin() + long(wanted), scores_.end(),
+                    [](const auto& a, const auto& b) { return a.first > b.first; });
+  candidates_.clear();
+  for (size_t c = 0; c < wanted; ++c) candidates_.push_back(entries_[scores_[c].second].keyframe);
+}
+
+void Relocalizer::guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k, double radius_px) {
+  // The live features on a grid of cells of the radius.
+  const int width = int(std::ceil(2 * k(0, 2))) + 1, height = int(std::ceil(2 * k(1, 2))) + 1;
+  const double cell = std::max(4.0, radius_px);
+  const int columns = int(width / cell) + 2, rows = int(height / cell) + 2;
+  live_cells_.resize(size_t(columns * rows));
+  for (auto& c : live_cells_) c.clear();
+  const auto cellOf = [&](double x, double y, int& cx, int& cy) {
+    cx = int(std::floor(x / cell)) + 1;
+    cy = int(std::floor(y / cell)) + 1;
+    return cx >= 0 && cy >= 0 && cx < columns && cy < rows;
+  };
+  for (size_t q = 0; q < keypoints_.size(); ++q) {
+    int cx, cy;
+    if (cellOf(keypoints_[q].pt.x, keypoints_[q].pt.y, cx, cy)) live_cells_[size_t(cy * columns + cx)].push_back(int(q));
+  }
+  pooled_.assign(keypoints_.size(), {});
+  const Eigen::Matrix3d r = pose.rotation;
+  const Eigen::Vector3d t = pose.translation;
+  const double radius2 = radius_px * radius_px;
+  for (size_t e = 0; e < entries_.size(); ++e) {
+    if (!use_[e]) continue;
+    const Entry& entry = entries_[e];
+    for (size_t i = 0; i < entry.points.size(); ++i) {
+      const cv::Point3f& p = entry.points[i];
+      const Eigen::Vector3d c = r * Eigen::Vector3d(p.x, p.y, p.z) + t;
+      if (!(c.z() > 0)) continue;
+      const double u = k(0, 0) * c.x() / c.z() + k(0, 2), v = k(1, 1) * c.y() / c.z() + k(1, 2);
+      int cx, cy;
+      if (!cellOf(u, v, cx, cy)) continue;
+      double best = std::numeric_limits<double>::infinity(), second = best;
+      int best_q = -1;
+      for (int y = std::max(0, cy - 1); y <= std::min(rows - 1, cy + 1); ++y)
+        for (int x = std::max(0, cx - 1); x <= std::min(columns - 1, cx + 1); ++x)
+          for (int q : live_cells_[size_t(y * columns + x)]) {
+            const double du = keypoints_[size_t(q)].pt.x - u, dv = keypoints_[size_t(q)].pt.y - v;
+            if (du * du + dv * dv > radius2) continue;
+            const double d = descriptorDistance(descriptors_, q, entry.descriptors, int(i));
+            if (d < best) {
+              second = best;
+              best = d;
+              best_q = q;
+            } else if (d < second) {
+              second = d;
+            }
+          }
+      if (best_q < 0 || !(best < options_.orb_ratio * second)) continue;
+      Pooled& pooled = pooled_[size_t(best_q)];
+      if (best < pooled.distance) pooled = {float(best), p};
+    }
+  }
+  object_.clear();
+  image_.clear();
+  for (size_t q = 0; q < pooled_.size(); ++q)
+    if (std::isfinite(pooled_[q].distance)) {
+      object_.push_back(pooled_[q].point);
+      image_.push_back(keypoints_[q].pt);
+    }
 }
 
 }  // namespace diminish

@@ -1,14 +1,17 @@
 // Relocalization (paper 4.1): the initial pose in diminish mode, and recovery when tracking by
-// synthesis is lost, by matching the live frame to the T-3DM's view-dependent images. Keyframes
-// are retrieved by the similarity of small blurred thumbnails (whole-image correlation), then
-// ORB features of the live frame (spread over the image) are matched to the retrieved keyframes'
-// features, whose 3D positions are where neighbouring keyframes agree (triangulated, or the
-// mesh's depth when a neighbour confirms it), and the pose is solved with EPnP + RANSAC per
-// keyframe and on all their matches together, refined, behind the same kind of quality gate as
-// tracking.
+// synthesis is lost, by matching the live frame to the T-3DM's view-dependent images. Features
+// of the live frame (SIFT by default, or ORB; spread over the image) are matched to the keyframes'
+// features, whose 3D positions are where neighbouring keyframes agree (triangulated, or the mesh's
+// depth when a neighbour confirms it). The keyframes to match are retrieved by votes: each live
+// feature's nearest descriptors in an index of every keyframe's features vote for their keyframes
+// (or, optionally, by the correlation of small blurred thumbnails). The pose is solved with EPnP +
+// RANSAC on the matches to the best-voted keyframes and their neighbours, then a guided search
+// projects those keyframes' 3D points with it, matches each to the live features near it, and
+// solves again; refined, behind the same kind of quality gate as tracking.
 #pragma once
 
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -25,11 +28,12 @@ class Relocalizer {
  public:
   explicit Relocalizer(const TrackingOptions& options);
 
-  // Load time: per keyframe (its image undistorted when its intrinsics have distortion), ORB
-  // features on the mesh's coverage, matched in its relocalization_neighbours nearest keyframes
+  // Load time: per keyframe (its image undistorted when its intrinsics have distortion), features
+  // (TrackingOptions::relocalization_feature) on the mesh's coverage, matched in its relocalization_neighbours nearest keyframes
   // (known poses, epipolar check): a feature is triangulated where at least two neighbours agree
   // on one point at a usable angle, else placed at the mesh depth (renderMeshDepth at the keyframe
-  // pose) when a neighbour's match agrees with it, else left out; and a thumbnail for retrieval.
+  // pose) when a neighbour's match agrees with it, else left out; the index of all the placed
+  // features' descriptors, and a thumbnail per keyframe for retrieval.
   // Keyframes without an image, or with fewer placed features than a relocalization needs, are
   // left out (keyframeCount() says how many remain).
   void build(const TexturedModel& model);
@@ -42,56 +46,75 @@ class Relocalizer {
   };
   const BuildStats& buildStats() const { return stats_; }
 
-  // Initial pose / recovery after loss: retrieves the retrieval_candidates keyframes whose
-  // thumbnails correlate best with the live frame's, matches ORB to their 3D points, PnP +
-  // RANSAC per candidate and on the candidates' matches pooled, refines; the best attempt, ok
-  // when the gate passes. `live_grey` is the undistorted CV_8UC1 frame seen
-  // through the pinhole `live_view`; `exclude` (CV_8U, live size, non-zero = the ROI; may be
-  // empty) masks out features (dilated by roi_margin_px) and thumbnail pixels. `keyframe` is the
-  // index in the model's keyframes of the one that matched.
+  // Initial pose / recovery after loss: retrieves the retrieval_candidates keyframes with the most
+  // votes (or the best thumbnail correlation), matches the live features to their 3D points and
+  // those of their neighbouring keyframes, PnP + RANSAC on those matches (and, with thumbnails,
+  // per candidate), then the guided search from the best pose; the best attempt, ok when the gate
+  // passes. `live_grey` is the undistorted CV_8UC1 frame seen through the pinhole `live_view`;
+  // `exclude` (CV_8U, live size, non-zero = the ROI; may be empty) masks out features (dilated by
+  // roi_margin_px) and thumbnail pixels. `keyframe` is the index in the model's keyframes of the
+  // best candidate.
   TrackingResult relocalize(const cv::Mat& live_grey, const CameraIntrinsics& live_view, const cv::Mat& exclude);
 
-  // The model keyframe indices the last relocalize() tried, best thumbnail first.
+  // The model keyframe indices the last relocalize() retrieved, best first.
   const std::vector<int>& lastCandidates() const { return candidates_; }
-  // The live frame's ORB features of the last relocalize().
+  // The live frame's features of the last relocalize().
   const std::vector<cv::KeyPoint>& lastFeatures() const { return keypoints_; }
 
  private:
   struct Entry {
     int keyframe = -1;                // index in the model's keyframes
-    cv::Mat descriptors;              // ORB, one row per point
+    cv::Mat descriptors;              // one row per point (ORB CV_8U, SIFT CV_32F)
     std::vector<cv::Point3f> points;  // world positions of the features
     cv::Mat thumbnail;                // CV_32F, blurred
+    std::vector<int> neighbours;      // the entries its features were matched with at build time
   };
-  // ORB features spread over the image: orb_features of them, dealt out over a grid.
+  // Features spread over the image: featureBudget() of them, dealt out over a grid.
   void detectSpread(const cv::Mat& grey, const cv::Mat& mask, std::vector<cv::KeyPoint>& keypoints, cv::Mat& descriptors);
-  static constexpr int kOversampling = 4;  // detected per feature kept
+  int featureBudget() const;
+  static constexpr int kOrbOversampling = 4;   // detected per feature kept
+  static constexpr int kSiftOversampling = 2;
+  bool binary() const { return options_.relocalization_feature == TrackingOptions::Feature::Orb; }
+  cv::Ptr<cv::DescriptorMatcher> makeMatcher() const;
   // Blurred CV_32F thumbnail of `grey` and the weight of each of its pixels (1 outside the
   // excluded region, which counts for nothing).
   void makeThumbnail(const cv::Mat& grey, const cv::Mat& exclude, cv::Mat& thumbnail, cv::Mat& weight);
+  // Matches of the live features to the points of entries_[e] for every e with use_[e]: per live
+  // feature the closest that passes the ratio test within one entry; into object_ / image_.
+  void retrieveByVotes(size_t wanted);
+  void retrieveByThumbnails(const cv::Mat& live_grey, const cv::Mat& exclude, size_t wanted);
+  // The guided search from `pose`: every point of the entries with use_[e] that projects into the
+  // live frame is matched to the live features within `radius_px`; into object_ / image_.
+  void guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k, double radius_px);
+  double descriptorDistance(const cv::Mat& a, int row_a, const cv::Mat& b, int row_b) const;
 
   TrackingOptions options_;
-  cv::Ptr<cv::ORB> orb_;
-  cv::BFMatcher matcher_{cv::NORM_HAMMING};
+  cv::Ptr<cv::Feature2D> detector_;  // ORB or SIFT
+  cv::Ptr<cv::DescriptorMatcher> index_;  // every entry's descriptors, for the votes
+  std::vector<std::pair<int, int>> owner_;  // per row of the index: its entry and row there
   PoseSolver solver_;
   cv::Mat roi_kernel_;
   std::vector<Entry> entries_;
   BuildStats stats_;
+  double point_tolerance_ = 0;  // points closer than this are one point seen in several keyframes
 
   // Buffers of relocalize().
-  cv::Mat small_, thumbnail_, weight_, small_mask_, feature_mask_, descriptors_;
+  cv::Mat small_, thumbnail_, weight_, small_mask_, feature_mask_, descriptors_, detected_descriptors_;
   std::vector<cv::KeyPoint> keypoints_, detected_;
-  std::vector<std::vector<const cv::KeyPoint*>> cells_;
+  std::vector<std::vector<size_t>> cells_;
+  std::vector<size_t> chosen_;
   std::vector<std::vector<cv::DMatch>> knn_;
   std::vector<cv::Point3f> object_;
   std::vector<cv::Point2f> image_;
   std::vector<std::pair<double, size_t>> scores_;
   std::vector<int> candidates_;
+  std::vector<char> use_;  // per entry: its points take part in this relocalization
   struct Pooled {
-    int distance = 1 << 30;  // Hamming distance of the match; none yet
+    float distance = std::numeric_limits<float>::infinity();  // of the match; none yet
     cv::Point3f point;
   };
-  std::vector<Pooled> pooled_;  // per live feature: its closest ratio-test match among all the candidates
+  std::vector<Pooled> pooled_;  // per live feature: its closest match
+  std::vector<std::vector<int>> live_cells_;  // the live features per cell of the guided search's grid
 };
 
 }  // namespace diminish

@@ -35,12 +35,31 @@ struct TrackingOptions {
   double max_rms_px = 2.0;        // RMS reprojection error of the inliers after refinement
   int roi_margin_px = 12;         // corners this close to the excluded region (the ROI) are left out
 
-  // ---- Relocalization: keyframe retrieval by thumbnails, ORB matching to their 3D points ----
-  int orb_features = 1000;
+  // ---- Relocalization: keyframe retrieval, feature matching to their 3D points ----
+  // The features of relocalization (relocalizer.h). SIFT survives the viewpoint change of a view
+  // three ring steps (~22 deg) from the nearest keyframe, which ORB does not (measured on the
+  // Middlebury stills: docs/diminish.md).
+  enum class Feature { Orb, Sift };
+  Feature relocalization_feature = Feature::Sift;
+  int orb_features = 1000;        // per image, when the feature is ORB
+  int sift_features = 2000;       // per image, when the feature is SIFT
+  double sift_contrast_threshold = 0.02;  // cv::SIFT contrastThreshold (its default 0.04 finds too few on dino)
+  // How the keyframes to match are found: by the correlation of blurred thumbnails, or by votes
+  // of the live features' nearest descriptors in an index of every keyframe's features.
+  enum class Retrieval { Thumbnails, Voting };
+  Retrieval retrieval = Retrieval::Voting;
   int retrieval_candidates = 3;
+  // Guided search: the 3D points of the candidates and their neighbouring keyframes projected with
+  // the first PnP pose, each matched to the live features within this radius, then solved again.
+  bool relocalization_guided_search = true;
+  double relocalization_guided_radius_px = 12;
+  // ... and then, within half that radius, solved on the matches within this reprojection error
+  // (0: not at all); its pose, when it passes the gate, is the answer.
+  double relocalization_final_px = 1.5;
+  double relocalization_guided_min_ratio = 0.4;  // inliers / guided matches the guided solves need
   int min_relocalization_inliers = 25;
   double min_relocalization_inlier_ratio = 0.2;  // inliers / ratio-test matches
-  double orb_ratio = 0.8;                  // Lowe's ratio test on Hamming distances
+  double orb_ratio = 0.8;                  // Lowe's ratio test on descriptor distances (ORB and SIFT)
   double relocalization_reprojection_px = 4.0;
   // RMS error of the relocalization's inliers. Its own, not max_rms_px: ORB keypoints come from
   // pyramid levels up to 3.6x coarser than LK's corners; at poses within 1.5 deg of the truth
@@ -54,6 +73,10 @@ struct TrackingOptions {
   double relocalization_neighbour_max_deg = 45;  // ... among those whose optical axes are this close
   double relocalization_min_angle_deg = 2;       // triangulated when the rays meet at least this wide
   double relocalization_max_point_error_px = 1.5;  // epipolar distance and reprojection error allowed
+  // Keyframe features closer to the rim of the mesh's coverage than this many keypoint radii are
+  // left out (0: none): mostly occluding contours, not fixed 3D points.
+  double relocalization_rim_margin = 1;
+  bool relocalization_mesh_depth_points = true;    // a feature no two neighbours triangulate may sit at a confirmed mesh depth
 };
 
 struct TrackingResult {

@@ -5,6 +5,10 @@ set_property(DIRECTORY PROPERTY LABELS gpu)
 # Tracking by synthesis, relocalization and the mesh z-buffer, on the real ViSP cube video.
 diminish_add_test(test_tracking SOURCES test_tracking.cpp LABELS unit)
 target_link_libraries(test_tracking PRIVATE diminish_dr diminish_eval diminish_hal_gpu)
+# Relocalization from scratch far from the keyframes, on the Middlebury stills (templeRing, dino):
+# blocks of 6 views held out, the model built offline from the rest (no GL).
+diminish_add_test(test_relocalization_stills SOURCES test_relocalization_stills.cpp LABELS unit)
+target_link_libraries(test_relocalization_stills PRIVATE diminish_dr)
 # ROI cylinders, scene up, region blending across the border and photometric registration
 # (algo/diminish/roi.h, scene_up.h, compositor.h, photometric_registration.h), on the CPU; the
 # scene-up tests also capture the ViSP cube video and build templeRing offline.
