@@ -136,6 +136,7 @@ void addBenchCommand(CLI::App& app) {
   addBenchCaptureCommand(*bench);  // cmd_bench_capture.cpp
   addBenchRenderCommand(*bench);   // cmd_bench_render.cpp
   addBenchRunCommand(*bench);      // cmd_bench_run.cpp
+  addBenchRelocCommand(*bench);    // cmd_bench_reloc.cpp
 }
 
 }  // namespace diminish::tool

@@ -30,5 +30,6 @@ void addCalibrateCommand(CLI::App& app);  // cmd_calibrate.cpp: camera calibrati
 void addBenchCaptureCommand(CLI::App& bench);  // cmd_bench_capture.cpp: `bench capture`
 void addBenchRenderCommand(CLI::App& bench);   // cmd_bench_render.cpp: `bench render`
 void addBenchRunCommand(CLI::App& bench);      // cmd_bench_run.cpp: `bench run`
+void addBenchRelocCommand(CLI::App& bench);    // cmd_bench_reloc.cpp: `bench reloc`
 
 }  // namespace diminish::tool
