@@ -78,6 +78,20 @@ CREATE TABLE rois (
 ALTER TABLE model ADD COLUMN calibration_id TEXT;
 )sql",
      nullptr},
+    {4, "per-keyframe relocalization features with their 3D points",
+     R"sql(
+CREATE TABLE keyframe_features (
+  keyframe INTEGER PRIMARY KEY REFERENCES keyframes(id),
+  kind TEXT NOT NULL,
+  count INTEGER NOT NULL,
+  descriptor_type INTEGER NOT NULL,
+  descriptor_cols INTEGER NOT NULL,
+  pixels BLOB NOT NULL,
+  points BLOB NOT NULL,
+  descriptors BLOB NOT NULL
+) STRICT;
+)sql",
+     nullptr},
 };
 
 void exec(sqlite3* db, const std::string& sql, const std::string& what) {

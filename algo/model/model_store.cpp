@@ -114,6 +114,22 @@ class Statement {
   sqlite3_stmt* stmt_ = nullptr;
 };
 
+// Relocalization features (format 4): what a file may hold, and how a set is stored.
+constexpr int64_t kMaxFeaturesPerKeyframe = 100000;
+
+std::string featuresProblem(const RelocalizationFeatures& f) {
+  if (f.empty()) return "";
+  if (f.kind.empty()) return "no kind";
+  if (f.points.size() != f.pixels.size() || f.descriptors.rows != int(f.pixels.size()))
+    return "pixels, points and descriptor rows differ in number";
+  if (int64_t(f.pixels.size()) > kMaxFeaturesPerKeyframe) return "too many features";
+  if (f.descriptors.type() != CV_8UC1 && f.descriptors.type() != CV_32FC1) return "descriptors are not CV_8U or CV_32F rows";
+  for (size_t i = 0; i < f.pixels.size(); ++i)
+    if (!std::isfinite(f.pixels[i].x) || !std::isfinite(f.pixels[i].y) || !f.points[i].allFinite())
+      return "feature " + std::to_string(i) + " is not finite";
+  return "";
+}
+
 void exec(sqlite3* db, const std::string& path, const char* sql) {
   char* message = nullptr;
   const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &message);
@@ -127,6 +143,29 @@ int64_t pragmaInteger(sqlite3* db, const std::string& path, const char* sql) {
   Statement statement(db, path, sql);
   if (!statement.step()) throwModelError(path, std::string(sql) + " returned nothing");
   return statement.integer(0);
+}
+
+// Inside the caller's transaction; `f` checked by featuresProblem.
+void insertFeatures(sqlite3* db, const std::string& path, int64_t keyframe, const RelocalizationFeatures& f) {
+  std::vector<uint8_t> pixels(f.pixels.size() * 2 * sizeof(float)), points(f.points.size() * 3 * sizeof(float));
+  for (size_t i = 0; i < f.pixels.size(); ++i) {
+    std::memcpy(pixels.data() + i * 2 * sizeof(float), &f.pixels[i].x, 2 * sizeof(float));
+    std::memcpy(points.data() + i * 3 * sizeof(float), f.points[i].data(), 3 * sizeof(float));
+  }
+  const cv::Mat d = f.descriptors.isContinuous() ? f.descriptors : f.descriptors.clone();
+  const std::vector<uint8_t> descriptors(d.data, d.data + d.total() * d.elemSize());
+  Statement insert(db, path,
+                   "INSERT INTO keyframe_features (keyframe, kind, count, descriptor_type, descriptor_cols, pixels, points, "
+                   "descriptors) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)");
+  insert.bind(1, keyframe);
+  insert.bind(2, f.kind);
+  insert.bind(3, int64_t(f.pixels.size()));
+  insert.bind(4, int64_t(d.depth()));
+  insert.bind(5, int64_t(d.cols));
+  insert.bindBlob(6, pixels);
+  insert.bindBlob(7, points);
+  insert.bindBlob(8, descriptors);
+  insert.step();
 }
 
 // BEGIN IMMEDIATE ... COMMIT, rolled back when left without commit (an exception).
@@ -574,6 +613,7 @@ void ModelStore::validateContents() const {
   readSceneUp();
   readRois();
   keyframeRecords();
+  readKeyframeFeatures();
 }
 
 ModelMetadata ModelStore::readMetadata() const {
@@ -758,6 +798,9 @@ TexturedModel ModelStore::load() const {
   model.scene_up = readSceneUp();
   model.rois = readRois();
   model.keyframes = readKeyframes();
+  std::map<int64_t, RelocalizationFeatures> features = readKeyframeFeatures();
+  for (Keyframe& kf : model.keyframes)
+    if (auto it = features.find(kf.id); it != features.end()) kf.features = std::move(it->second);
   model.fans = buildTriangleFans(model.triangles, model.vertices.size());
   return model;
 }
@@ -788,6 +831,7 @@ int64_t ModelStore::appendKeyframe(const Keyframe& keyframe) {
                         std::string(imageFormatName(encoding.format)), image.channels(), int64_t(blob.size())};
   const std::string problem = recordProblem(record, options_);
   if (!problem.empty()) fail("appendKeyframe: " + problem);
+  if (const std::string bad = featuresProblem(keyframe.features); !bad.empty()) fail("appendKeyframe: features: " + bad);
 
   Transaction transaction(db_, path_);
   Statement insert(db_, path_,
@@ -805,8 +849,60 @@ int64_t ModelStore::appendKeyframe(const Keyframe& keyframe) {
   insert.bindBlob(30, blob);
   insert.step();
   const int64_t id = sqlite3_last_insert_rowid(db_);
+  if (!keyframe.features.empty()) insertFeatures(db_, path_, id, keyframe.features);
   transaction.commit();
   return id;
+}
+
+void ModelStore::writeKeyframeFeatures(int64_t id, const RelocalizationFeatures& features) {
+  requireWritable("write keyframe features");
+  if (const std::string problem = featuresProblem(features); !problem.empty()) fail("writeKeyframeFeatures: " + problem);
+  Transaction transaction(db_, path_);
+  Statement exists(db_, path_, "SELECT count(*) FROM keyframes WHERE id = ?1");
+  exists.bind(1, id);
+  if (!exists.step() || exists.integer(0) != 1) fail("writeKeyframeFeatures: no keyframe " + std::to_string(id));
+  Statement remove(db_, path_, "DELETE FROM keyframe_features WHERE keyframe = ?1");
+  remove.bind(1, id);
+  remove.step();
+  if (!features.empty()) insertFeatures(db_, path_, id, features);
+  transaction.commit();
+}
+
+std::map<int64_t, RelocalizationFeatures> ModelStore::readKeyframeFeatures() const {
+  Statement rows(db_, path_,
+                 "SELECT keyframe, kind, count, descriptor_type, descriptor_cols, pixels, points, descriptors, "
+                 "(SELECT count(*) FROM keyframes k WHERE k.id = keyframe) FROM keyframe_features ORDER BY keyframe");
+  std::map<int64_t, RelocalizationFeatures> out;
+  while (rows.step()) {
+    const int64_t id = rows.integer(0);
+    const std::string which = "keyframe " + std::to_string(id) + " features: ";
+    if (rows.integer(8) != 1) fail(which + "there is no such keyframe");
+    const int64_t count = rows.integer(2), type = rows.integer(3), cols = rows.integer(4);
+    if (count <= 0 || count > kMaxFeaturesPerKeyframe) fail(which + "count " + std::to_string(count) + " is out of range");
+    if ((type != CV_8U && type != CV_32F) || cols <= 0 || cols > 1024)
+      fail(which + "descriptor type " + std::to_string(type) + " x " + std::to_string(cols) + " is not CV_8U or CV_32F rows");
+    const size_t element = type == CV_8U ? 1 : 4;
+    if (rows.bytes(5) != size_t(count) * 2 * sizeof(float) || rows.bytes(6) != size_t(count) * 3 * sizeof(float) ||
+        rows.bytes(7) != size_t(count) * size_t(cols) * element)
+      fail(which + "blob sizes do not match " + std::to_string(count) + " features");
+    RelocalizationFeatures f;
+    f.kind = rows.text(1);
+    f.pixels.resize(size_t(count));
+    f.points.resize(size_t(count));
+    const float* pixels = reinterpret_cast<const float*>(rows.blob(5));
+    const float* points = reinterpret_cast<const float*>(rows.blob(6));
+    for (int64_t i = 0; i < count; ++i) {
+      std::memcpy(&f.pixels[size_t(i)].x, pixels + 2 * i, 2 * sizeof(float));
+      Eigen::Vector3f p;
+      std::memcpy(p.data(), points + 3 * i, 3 * sizeof(float));
+      f.points[size_t(i)] = p;
+    }
+    f.descriptors.create(int(count), int(cols), int(type));
+    std::memcpy(f.descriptors.data, rows.blob(7), rows.bytes(7));
+    if (const std::string problem = featuresProblem(f); !problem.empty()) fail(which + problem);
+    out.emplace(id, std::move(f));
+  }
+  return out;
 }
 
 void ModelStore::writeGeometry(const std::vector<Eigen::Vector3f>& vertices, const std::vector<Triangle>& triangles) {

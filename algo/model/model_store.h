@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -81,6 +82,9 @@ class ModelStore {
   void writeMetadata(const ModelMetadata& metadata);
   void writeSceneUp(const std::optional<Eigen::Vector3d>& up);  // normalised when stored
   void writeRois(const std::vector<CylinderRoi>& rois);          // axes normalised when stored
+  // Replaces the relocalization features of keyframe `id` (format 4); empty features remove them.
+  // appendKeyframe stores a keyframe's own features too.
+  void writeKeyframeFeatures(int64_t id, const RelocalizationFeatures& features);
 
   // Readers. All values were validated at open; images are validated when decoded.
   ModelMetadata readMetadata() const;
@@ -93,6 +97,8 @@ class ModelStore {
   std::vector<ColourRatio> readColourRatios() const;
   std::optional<Eigen::Vector3d> readSceneUp() const;
   std::vector<CylinderRoi> readRois() const;
+  // The stored relocalization features by keyframe id (keyframes without any are absent).
+  std::map<int64_t, RelocalizationFeatures> readKeyframeFeatures() const;
   // Everything, images decoded and triangle fans built (fans are derived, never stored).
   TexturedModel load() const;
 

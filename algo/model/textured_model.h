@@ -16,12 +16,24 @@
 
 namespace diminish {
 
+// A keyframe's relocalization features (format 4): local features of its undistorted image, each
+// with the world position of the scene point it shows (algo/diminish/relocalizer.h makes them).
+// Empty when the model has none stored; the relocalizer then computes them at load.
+struct RelocalizationFeatures {
+  std::string kind;                     // which detector and descriptor made them ("orb", "sift", ...)
+  std::vector<cv::Point2f> pixels;      // in the undistorted keyframe image
+  std::vector<Eigen::Vector3f> points;  // world coordinates, one per pixel
+  cv::Mat descriptors;                  // one row per feature: CV_8U (binary) or CV_32F
+  bool empty() const { return pixels.empty(); }
+};
+
 struct Keyframe {
   int64_t id = -1;  // assigned by the store, increasing in insertion order
   CameraIntrinsics intrinsics;
   WorldToCamera pose;
   int64_t timestamp_ns = 0;
   cv::Mat image;  // CV_8UC1 or CV_8UC3 (BGR)
+  RelocalizationFeatures features;
 };
 
 using Triangle = std::array<uint32_t, 3>;  // vertex indices, counter-clockwise in the meshing view

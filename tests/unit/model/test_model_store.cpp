@@ -269,5 +269,72 @@ TEST(ModelStore, IsOneFileWithRollbackJournalAndDurableCommits) {
   EXPECT_EQ(header[18], 1) << "file format write version: 1 = rollback journal, 2 = WAL";
 }
 
+// Format 4: each keyframe's relocalization features (binary and float descriptors) round-trip,
+// are replaced or removed per keyframe, and a file whose features do not add up is refused at open.
+TEST(ModelStore, RoundTripsKeyframeFeaturesAndRefusesInconsistentOnes) {
+  test::TempDir dir;
+  const std::string path = dir.file("features.dimodel");
+  const auto makeFeatures = [](const std::string& kind, int n, int type, int cols) {
+    RelocalizationFeatures f;
+    f.kind = kind;
+    for (int i = 0; i < n; ++i) {
+      f.pixels.emplace_back(1.5f * float(i), 2.25f * float(i));
+      f.points.emplace_back(float(i), -float(i), 0.5f + float(i));
+    }
+    f.descriptors.create(n, cols, type);
+    cv::randu(f.descriptors, 0, 255);
+    return f;
+  };
+  Keyframe a = test::syntheticKeyframe(0), b = test::syntheticKeyframe(1), c = test::syntheticKeyframe(2);
+  a.features = makeFeatures("orb", 7, CV_8U, 32);
+  c.features = makeFeatures("sift", 5, CV_32F, 128);
+  {
+    ModelStore store = ModelStore::create(path, test::sampleMetadata());
+    store.appendKeyframe(a);
+    store.appendKeyframe(b);  // none
+    store.appendKeyframe(c);
+  }
+  TexturedModel model = ModelStore::open(path).load();
+  ASSERT_EQ(model.keyframes.size(), 3u);
+  const auto expectSame = [](const RelocalizationFeatures& got, const RelocalizationFeatures& want) {
+    EXPECT_EQ(got.kind, want.kind);
+    ASSERT_EQ(got.pixels.size(), want.pixels.size());
+    for (size_t i = 0; i < want.pixels.size(); ++i) {
+      EXPECT_EQ(got.pixels[i], want.pixels[i]);
+      EXPECT_EQ(got.points[i], want.points[i]);
+    }
+    EXPECT_EQ(got.descriptors.type(), want.descriptors.type());
+    EXPECT_EQ(cv::norm(got.descriptors, want.descriptors, cv::NORM_INF), 0.0);
+  };
+  expectSame(model.keyframes[0].features, a.features);
+  EXPECT_TRUE(model.keyframes[1].features.empty());
+  expectSame(model.keyframes[2].features, c.features);
+
+  {
+    ModelStore store = ModelStore::open(path);
+    store.writeKeyframeFeatures(model.keyframes[1].id, c.features);  // added
+    store.writeKeyframeFeatures(model.keyframes[0].id, {});          // removed
+    EXPECT_THROW(store.writeKeyframeFeatures(99, c.features), ModelError);
+    RelocalizationFeatures bad = c.features;
+    bad.points.pop_back();
+    EXPECT_THROW(store.writeKeyframeFeatures(model.keyframes[1].id, bad), ModelError);
+    bad = c.features;
+    bad.points[0].x() = NAN;
+    EXPECT_THROW(store.writeKeyframeFeatures(model.keyframes[1].id, bad), ModelError);
+  }
+  model = ModelStore::open(path).load();
+  EXPECT_TRUE(model.keyframes[0].features.empty());
+  expectSame(model.keyframes[1].features, c.features);
+
+  // Edited by hand: a count that does not match the blobs.
+  test::execSql(path, "UPDATE keyframe_features SET count = count + 1");
+  try {
+    ModelStore::open(path);
+    ADD_FAILURE() << "opened a model whose features do not add up";
+  } catch (const ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("features: blob sizes do not match"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace diminish
