@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "algo/core/atomic_file.h"
+#include "algo/diminish/relocalizer.h"
 #include "algo/model/model_store.h"
 #include "generated/build_config.h"
 
@@ -61,8 +62,11 @@ std::unique_ptr<hal::GpuContext> makeGpuContext(const GpuConfig& config) {
   return std::move(*created);
 }
 
-void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity) {
+void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity,
+                     const TrackingOptions& tracking) {
   const std::string temporary = path + ".partial";
+  TexturedModel with_features = model;  // keyframe images are shared, not copied
+  addRelocalizationFeatures(with_features, tracking);
   try {
     ModelMetadata metadata = model.metadata;
     metadata.software_version = DIMINISH_VERSION;
@@ -70,7 +74,7 @@ void writeWholeModel(const TexturedModel& model, const std::string& path, const 
     CreateOptions create;
     create.overwrite = true;
     ModelStore store = ModelStore::create(temporary, metadata, create);
-    for (const Keyframe& kf : model.keyframes) store.appendKeyframe(kf);
+    for (const Keyframe& kf : with_features.keyframes) store.appendKeyframe(kf);
     store.writeGeometry(model.vertices, model.triangles);
     if (!model.colour_ratios.empty()) store.writeColourRatios(model.colour_ratios);
     if (model.scene_up) store.writeSceneUp(model.scene_up);

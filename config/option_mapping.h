@@ -22,7 +22,10 @@ std::unique_ptr<hal::GpuContext> makeGpuContext(const GpuConfig& config);
 
 // Writes the whole model to `path` atomically: into `path`.partial, renamed over `path` only once
 // complete, so a failed or interrupted write leaves the previous file as it was. Throws on failure
-// (and removes the partial file).
-void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity);
+// (and removes the partial file). Every keyframe is stored with its relocalization features of
+// `tracking` (addRelocalizationFeatures: computed unless the model already holds them), so that
+// loading it later needs no detection or triangulation.
+void writeWholeModel(const TexturedModel& model, const std::string& path, const std::string& identity,
+                     const TrackingOptions& tracking);
 
 }  // namespace diminish

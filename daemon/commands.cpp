@@ -334,7 +334,7 @@ void Daemon::saveModel(const std::string& name, Reply reply) {
     std::string error;
     try {
       fs::create_directories(path.parent_path());
-      writeWholeModel(*copy, path.string(), identity);
+      writeWholeModel(*copy, path.string(), identity, diminishOptionsFrom(settings_).tracking);
     } catch (const std::exception& e) {
       error = e.what();
     }

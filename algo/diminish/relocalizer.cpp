@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <memory>
 #include <utility>
@@ -175,9 +176,81 @@ double epipolarDistance(const Eigen::Matrix3d& f, const cv::Point2f& xa, const c
 
 }  // namespace
 
+std::string Relocalizer::featureKind() const {
+  const TrackingOptions& o = options_;
+  char kind[256];
+  if (binary())
+    std::snprintf(kind, sizeof kind, "orb n=%d", o.orb_features);
+  else
+    std::snprintf(kind, sizeof kind, "sift n=%d contrast=%g", o.sift_features, o.sift_contrast_threshold);
+  char placement[256];
+  std::snprintf(placement, sizeof placement, " ratio=%g neighbours=%d within=%gdeg angle=%gdeg error=%gpx rim=%g mesh=%d min=%d",
+                o.orb_ratio, o.relocalization_neighbours, o.relocalization_neighbour_max_deg, o.relocalization_min_angle_deg,
+                o.relocalization_max_point_error_px, o.relocalization_rim_margin, o.relocalization_mesh_depth_points ? 1 : 0,
+                o.min_relocalization_inliers);
+  return std::string(kind) + placement;
+}
+
+void Relocalizer::storeFeatures(TexturedModel& model) const {
+  const std::string kind = featureKind();
+  for (Keyframe& kf : model.keyframes) kf.features = {};
+  for (const Entry& e : entries_) {
+    if (e.keyframe < 0 || size_t(e.keyframe) >= model.keyframes.size()) continue;
+    RelocalizationFeatures& f = model.keyframes[size_t(e.keyframe)].features;
+    f.kind = kind;
+    f.pixels = e.pixels;
+    f.points.clear();
+    for (const cv::Point3f& p : e.points) f.points.emplace_back(p.x, p.y, p.z);
+    f.descriptors = e.descriptors.clone();
+  }
+}
+
+bool Relocalizer::buildFromStored(const TexturedModel& model) {
+  const std::string kind = featureKind();
+  const int type = binary() ? CV_8UC1 : CV_32FC1;
+  std::vector<double> depths;
+  cv::Mat grey_buffer, unused_weight;
+  for (size_t k = 0; k < model.keyframes.size(); ++k) {
+    const Keyframe& kf = model.keyframes[k];
+    const RelocalizationFeatures& f = kf.features;
+    if (f.empty() || f.kind != kind || f.descriptors.type() != type || f.descriptors.rows != int(f.points.size())) continue;
+    Entry entry;
+    entry.keyframe = int(k);
+    entry.descriptors = f.descriptors;
+    entry.pixels = f.pixels;
+    for (const Eigen::Vector3f& p : f.points) {
+      entry.points.emplace_back(p.x(), p.y(), p.z());
+      depths.push_back(kf.pose.apply(p.cast<double>()).z());
+    }
+    stats_.triangulated += entry.points.size();  // as placed when they were stored
+    if (!kf.image.empty()) makeThumbnail(greyOf(kf.image, grey_buffer), cv::Mat(), entry.thumbnail, unused_weight);
+    entries_.push_back(std::move(entry));
+  }
+  if (entries_.empty()) return false;
+  // Neighbours as build() chose them: the nearest camera centres among those looking the same way.
+  for (Entry& a : entries_) {
+    std::vector<std::pair<double, int>> nearest;
+    const WorldToCamera& pa = model.keyframes[size_t(a.keyframe)].pose;
+    for (size_t b = 0; b < entries_.size(); ++b) {
+      const WorldToCamera& pb = model.keyframes[size_t(entries_[b].keyframe)].pose;
+      if (&entries_[b] == &a || pa.opticalAxis().dot(pb.opticalAxis()) < std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180))
+        continue;
+      nearest.emplace_back((pa.cameraCentre() - pb.cameraCentre()).norm(), int(b));
+    }
+    std::sort(nearest.begin(), nearest.end());
+    nearest.resize(std::min(nearest.size(), size_t(std::max(0, options_.relocalization_neighbours))));
+    for (const auto& n : nearest) a.neighbours.push_back(n.second);
+  }
+  finishBuild(depths);
+  return true;
+}
+
 void Relocalizer::build(const TexturedModel& model) {
   entries_.clear();
   stats_ = {};
+  from_stored_ = buildFromStored(model);
+  if (from_stored_) return;
+  entries_.clear();
   std::vector<std::pair<CameraIntrinsics, std::unique_ptr<ImageUndistorter>>> undistorters;
   cv::Mat grey_buffer, undistorted, depth_mask, unused_weight, rim_distance;
   std::vector<KeyframeFeatures> views;
@@ -342,6 +415,7 @@ void Relocalizer::build(const TexturedModel& model) {
       if (!placed[i]) continue;
       (placed[i] == 2 ? stats_.triangulated : stats_.mesh_confirmed)++;
       entry.points.emplace_back(float(point[i].x()), float(point[i].y()), float(point[i].z()));
+      entry.pixels.push_back(va.keypoints[i].pt);
       entry.descriptors.push_back(va.descriptors.row(int(i)));
       depths.push_back(va.pose.apply(point[i]).z());
     }
@@ -356,7 +430,11 @@ void Relocalizer::build(const TexturedModel& model) {
   for (size_t e = 0; e < entries_.size(); ++e)
     for (size_t view : entry_neighbours[e])
       if (view_entry[view] >= 0) entries_[e].neighbours.push_back(view_entry[view]);
+  finishBuild(depths);
+}
 
+void Relocalizer::finishBuild(const std::vector<double>& depths_in) {
+  std::vector<double> depths = depths_in;
   // One point seen from several keyframes is triangulated in each a little differently: within
   // a few tenths of a percent of its depth at these baselines. 2% of the median depth tells such
   // copies from another point with a similar descriptor.
@@ -661,6 +739,13 @@ void Relocalizer::guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k,
       object_.push_back(pooled_[q].point);
       image_.push_back(keypoints_[q].pt);
     }
+}
+
+size_t addRelocalizationFeatures(TexturedModel& model, const TrackingOptions& options) {
+  Relocalizer relocalizer(options);
+  relocalizer.build(model);
+  if (!relocalizer.builtFromStoredFeatures()) relocalizer.storeFeatures(model);
+  return relocalizer.keyframeCount();
 }
 
 }  // namespace diminish

@@ -12,6 +12,7 @@
 
 #include <cstddef>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -36,8 +37,20 @@ class Relocalizer {
   // features' descriptors, and a thumbnail per keyframe for retrieval.
   // Keyframes without an image, or with fewer placed features than a relocalization needs, are
   // left out (keyframeCount() says how many remain).
+  //
+  // When keyframes carry stored features of this configuration's kind (featureKind(); model
+  // format 4), those are used as they are and nothing is detected or triangulated: the keyframes
+  // without them are left out. Otherwise everything is computed from the images.
   void build(const TexturedModel& model);
   size_t keyframeCount() const { return entries_.size(); }
+  // Whether the last build() used the model's stored features.
+  bool builtFromStoredFeatures() const { return from_stored_; }
+  // What a keyframe's stored features must say to be used: the feature and every option that
+  // shapes the features and their 3D points (a changed setting makes stored ones stale).
+  std::string featureKind() const;
+  // After build(): each keyframe's placed features, to store with the model (keyframes left out
+  // get none).
+  void storeFeatures(TexturedModel& model) const;
   // How build() placed the keyframes' features in 3D.
   struct BuildStats {
     size_t triangulated = 0;    // from the matches in neighbouring keyframes
@@ -68,7 +81,13 @@ class Relocalizer {
     std::vector<cv::Point3f> points;  // world positions of the features
     cv::Mat thumbnail;                // CV_32F, blurred
     std::vector<int> neighbours;      // the entries its features were matched with at build time
+    std::vector<cv::Point2f> pixels;  // where the features are in the undistorted keyframe image
   };
+  // build() from stored features; false when the model holds none of featureKind().
+  bool buildFromStored(const TexturedModel& model);
+  // The neighbours of each entry (nearest camera centres among those looking the same way, as
+  // build() matches them), the point tolerance and the index of every entry's descriptors.
+  void finishBuild(const std::vector<double>& depths);
   // Features spread over the image: featureBudget() of them, dealt out over a grid.
   void detectSpread(const cv::Mat& grey, const cv::Mat& mask, std::vector<cv::KeyPoint>& keypoints, cv::Mat& descriptors);
   int featureBudget() const;
@@ -97,6 +116,7 @@ class Relocalizer {
   std::vector<Entry> entries_;
   BuildStats stats_;
   double point_tolerance_ = 0;  // points closer than this are one point seen in several keyframes
+  bool from_stored_ = false;
 
   // Buffers of relocalize().
   cv::Mat small_, thumbnail_, weight_, small_mask_, feature_mask_, descriptors_, detected_descriptors_;
@@ -116,5 +136,10 @@ class Relocalizer {
   std::vector<Pooled> pooled_;  // per live feature: its closest match
   std::vector<std::vector<int>> live_cells_;  // the live features per cell of the guided search's grid
 };
+
+// Gives the keyframes of `model` the relocalization features of `options`, to be stored with it
+// (model format 4): computed from the images unless the model already holds features of that
+// kind. Returns how many keyframes have features.
+size_t addRelocalizationFeatures(TexturedModel& model, const TrackingOptions& options);
 
 }  // namespace diminish

@@ -86,7 +86,7 @@ ModelMetadata metadataFor(const TexturedModel& model, const CaptureCamera& camer
 void writeWholeModel(const TexturedModel& model, const std::string& path, const CaptureCamera& camera) {
   TexturedModel copy = model;  // keyframe images are shared, not copied
   copy.metadata.calibration_id = camera.calibration_id;
-  diminish::writeWholeModel(copy, path, camera.identity);
+  diminish::writeWholeModel(copy, path, camera.identity, diminishOptionsFrom(settings()).tracking);
 }
 
 std::optional<std::vector<hal::TrajectoryPose>> readReference(const std::string& file) {

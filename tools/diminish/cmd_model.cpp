@@ -10,9 +10,12 @@
 #include <nlohmann/json.hpp>
 
 #include "algo/calib/calibration_store.h"
+#include "algo/diminish/relocalizer.h"
 #include "algo/model/model_export.h"
 #include "algo/model/model_schema.h"
 #include "algo/model/model_store.h"
+#include "config/option_mapping.h"
+#include "config/settings.h"
 #include "tools/diminish/commands.h"
 
 namespace diminish::tool {
@@ -88,6 +91,16 @@ json modelInfo(const ModelStore& store) {
   }
   json info;
   info["file"] = store.path();
+  {
+    const std::map<int64_t, RelocalizationFeatures> features = store.readKeyframeFeatures();
+    std::map<std::string, int> kinds;
+    size_t total = 0;
+    for (const auto& [id, f] : features) {
+      kinds[f.kind]++;
+      total += f.pixels.size();
+    }
+    info["relocalization_features"] = {{"keyframes", features.size()}, {"features", total}, {"kinds", kinds}};
+  }
   info["file_bytes"] = std::filesystem::file_size(store.path());
   info["format_version"] = store.formatVersionOnDisk();
   info["current_format_version"] = model_schema::kCurrentFormatVersion;
@@ -177,6 +190,12 @@ void printInfo(const json& info) {
     std::printf("scene up        %g %g %g\n", info["scene_up"][0].get<double>(), info["scene_up"][1].get<double>(),
                 info["scene_up"][2].get<double>());
   std::printf("rois            %zu\n", info["rois"].get<size_t>());
+  const json& f = info["relocalization_features"];
+  if (f["keyframes"].get<size_t>() == 0)
+    std::printf("reloc features  none stored (computed at load; `diminish model upgrade` stores them)\n");
+  else
+    std::printf("reloc features  %zu in %zu keyframes (%s)\n", f["features"].get<size_t>(), f["keyframes"].get<size_t>(),
+                counts(f["kinds"]).c_str());
 }
 
 void addInfo(CLI::App& model) {
@@ -267,6 +286,43 @@ void addRecover(CLI::App& model) {
   });
 }
 
+// Brings an older model to the current format and stores the relocalization features of the
+// current [diminish] settings with every keyframe (model format 4), so that loading it later
+// detects and triangulates nothing.
+void addUpgrade(CLI::App& model) {
+  auto file = std::make_shared<std::string>();
+  CLI::App* upgrade = model.add_subcommand(
+      "upgrade", "Migrate a model to the current format and store its keyframes' relocalization features");
+  upgrade->add_option("FILE", *file, "Model file")->required();
+  upgrade->callback([file] {
+    reportingFailures([&] {
+      OpenOptions options = readingOptions();
+      options.read_only = false;
+      ModelStore store = ModelStore::open(*file, options);
+      TexturedModel loaded = store.load();
+      const TrackingOptions tracking = diminishOptionsFrom(settings()).tracking;
+      Relocalizer relocalizer(tracking);
+      relocalizer.build(loaded);
+      if (relocalizer.builtFromStoredFeatures()) {
+        std::printf("%s: format %d (was %d); relocalization features already stored for %zu of %zu keyframes\n", file->c_str(),
+                    store.formatVersionOnDisk(), store.openedFormatVersion(), relocalizer.keyframeCount(),
+                    loaded.keyframes.size());
+        return;
+      }
+      relocalizer.storeFeatures(loaded);
+      size_t stored = 0, features = 0;
+      for (const Keyframe& kf : loaded.keyframes) {
+        store.writeKeyframeFeatures(kf.id, kf.features);
+        if (!kf.features.empty()) ++stored;
+        features += kf.features.pixels.size();
+      }
+      std::printf("%s: format %d (was %d); stored %zu relocalization features for %zu of %zu keyframes (%s)\n", file->c_str(),
+                  store.formatVersionOnDisk(), store.openedFormatVersion(), features, stored, loaded.keyframes.size(),
+                  relocalizer.featureKind().c_str());
+    });
+  });
+}
+
 }  // namespace
 
 void addModelCommand(CLI::App& app) {
@@ -276,6 +332,7 @@ void addModelCommand(CLI::App& app) {
   addVerify(*model);
   addExport(*model);
   addRecover(*model);
+  addUpgrade(*model);
 }
 
 }  // namespace diminish::tool

@@ -352,7 +352,8 @@ void run(const RunArgs& a) {
     TexturedModel saved = *shared_model;
     saved.rois = pipeline.rois();
     if (!saved.scene_up) saved.scene_up = pipeline.sceneUp();
-    writeWholeModel(saved, a.save_model, saved.metadata.camera_identity.empty() ? a.sequence : saved.metadata.camera_identity);
+    writeWholeModel(saved, a.save_model, saved.metadata.camera_identity.empty() ? a.sequence : saved.metadata.camera_identity,
+                    diminishOptionsFrom(config).tracking);
     std::cout << "run: wrote the model to " << a.save_model << "\n";
   }
   std::ofstream(fs::path(a.output) / "summary.json") << summary.dump(2) << "\n";

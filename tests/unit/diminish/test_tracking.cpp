@@ -17,6 +17,7 @@
 #include "algo/diminish/relocalizer.h"
 #include "algo/diminish/synthesis_tracker.h"
 #include "algo/eval/trajectory.h"
+#include "algo/model/model_store.h"
 #include "algo/render/ibr_renderer.h"
 #include "algo/render/synthetic_model.h"
 #include "tests/unit/diminish/test_tracking_data.h"
@@ -704,6 +705,56 @@ TEST_F(CubeTracking, RelocalizesFramesAndRefusesUnrelatedContent) {
   exclude(cv::Rect(130, 60, 130, 150)).setTo(255);
   const TrackingResult masked = relocalizer.relocalize(video.frames[30], video.pinhole, exclude);
   EXPECT_TRUE(masked.ok) << masked.failure;
+}
+
+// Stored features (model format 4): a model written with its keyframes' features relocalizes from
+// them exactly as from the images, without detecting or triangulating anything; features of
+// another configuration are stale and recomputed.
+TEST_F(CubeTracking, RelocalizesFromStoredFeaturesAsFromTheImages) {
+  const CubeModel& m = cubeModel();
+  const UndistortedVideo video = undistortedFrames(m.video);
+  const TrackingOptions options;
+  Relocalizer computed(options);
+  computed.build(m.model);
+  EXPECT_FALSE(computed.builtFromStoredFeatures());
+  TexturedModel with_features = m.model;
+  EXPECT_EQ(addRelocalizationFeatures(with_features, options), computed.keyframeCount());
+  size_t stored = 0;
+  for (const Keyframe& kf : with_features.keyframes) {
+    if (kf.features.empty()) continue;
+    ++stored;
+    EXPECT_EQ(kf.features.kind, computed.featureKind());
+    EXPECT_EQ(kf.features.pixels.size(), kf.features.points.size());
+  }
+  EXPECT_EQ(stored, computed.keyframeCount());
+  // Through the model file: written, read back, used.
+  const std::string path = testing::TempDir() + "/stored-features.t3dm";
+  {
+    ModelStore store = ModelStore::create(path, with_features.metadata, CreateOptions{true});
+    for (const Keyframe& kf : with_features.keyframes) store.appendKeyframe(kf);
+    store.writeGeometry(with_features.vertices, with_features.triangles);
+  }
+  TexturedModel loaded = ModelStore::open(path).load();
+  for (Keyframe& kf : loaded.keyframes) kf.image.release();  // the stored features need no image
+  Relocalizer from_store(options);
+  from_store.build(loaded);
+  EXPECT_TRUE(from_store.builtFromStoredFeatures());
+  EXPECT_EQ(from_store.keyframeCount(), computed.keyframeCount());
+  for (int frame : {5, 33, 61, 78}) {
+    const TrackingResult a = computed.relocalize(video.frames[frame], video.pinhole, cv::Mat());
+    const TrackingResult b = from_store.relocalize(video.frames[frame], video.pinhole, cv::Mat());
+    ASSERT_TRUE(a.ok) << frame << ": " << a.failure;
+    ASSERT_TRUE(b.ok) << frame << ": " << b.failure;
+    EXPECT_LT(rotationErrorDeg(a.pose, b.pose), 0.05) << frame;
+    EXPECT_LT((a.pose.cameraCentre() - b.pose.cameraCentre()).norm(), 1e-3) << frame;
+  }
+  // Another configuration: the stored features are not its kind, so they are computed again.
+  TrackingOptions other = options;
+  other.sift_features = 1500;
+  Relocalizer stale(other);
+  stale.build(with_features);
+  EXPECT_FALSE(stale.builtFromStoredFeatures());
+  EXPECT_GT(stale.keyframeCount(), 0u);
 }
 
 TEST_F(CubeTracking, TracksTheWholeSequenceBySynthesis) {
