@@ -40,7 +40,10 @@ DiminishOptions diminishOptionsFrom(const Settings& settings) {
   o.tracking.min_inlier_ratio = c.min_inlier_ratio;
   o.tracking.max_rms_px = c.max_rms_px;
   o.tracking.roi_margin_px = c.roi_margin_px;
+  o.tracking.relocalization_feature = c.orb_relocalization ? TrackingOptions::Feature::Orb : TrackingOptions::Feature::Sift;
   o.tracking.orb_features = c.orb_features;
+  o.tracking.sift_features = c.sift_features;
+  o.tracking.retrieval = c.thumbnail_retrieval ? TrackingOptions::Retrieval::Thumbnails : TrackingOptions::Retrieval::Voting;
   o.photometric_registration = c.photometric_registration;
   o.photometric.patch = c.patch_px;
   o.photometric.smoothing = c.ratio_smoothing;

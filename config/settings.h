@@ -59,7 +59,12 @@ struct DiminishConfig {
   double min_inlier_ratio = 0.5;
   double max_rms_px = 2.0;
   int roi_margin_px = 12;          // corners this close to an ROI are left out
-  int orb_features = 1000;         // relocalization
+  // Relocalization (algo/diminish/relocalizer.h): the feature, its count per image, and how the
+  // keyframes to match are retrieved (docs/diminish.md, "Relocalization").
+  bool orb_relocalization = false;  // ORB instead of SIFT
+  int orb_features = 1000;
+  int sift_features = 2000;
+  bool thumbnail_retrieval = false;  // whole-image thumbnails instead of feature votes
   bool photometric_registration = true;
   int patch_px = 15;               // w of equation (5)
   double ratio_smoothing = 0.8;    // weight of a new colour-ratio measurement (0.8: measured on `diminish eval`)
