@@ -289,23 +289,16 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   bool tracked = have_pose_ && ibr_.valid() && trackFrom(ibr_, result.tracking);
   result.times.tracking = msSince(mark);
   if (!tracked) {
-    const TrackingResult found = relocalizer_.relocalize(live_grey_, view_, cv::Mat());
-    if (found.ok) {
-      // The keyframe match is coarse: refine it by synthesis against this same frame. The
-      // keyframes this pose needs are made resident first (a relocalization may wait; a tracked
-      // frame never does).
-      renderer_.prefetch(found.pose, view_);
-      renderAt(found.pose);
-      previous_exclude_.setTo(0);
-      if (!rois_.empty()) {
-        compositor_.buildMask(rois_, found.pose, view_);
-        compositor_.mask().copyTo(previous_exclude_);
-      }
-      tracked = trackFrom(ibr_, result.tracking);
-      result.relocalized = tracked;
-      if (!tracked) result.tracking.failure = "relocalized pose failed refinement";
-    } else {
-      result.tracking = found;
+    result.tracking = relocalizer_.relocalize(live_grey_, view_, cv::Mat());
+    if (result.tracking.ok) {
+      // The relocalizer's pose is final: it was refined on its own inliers after a guided search
+      // over the model's points. Refining it again by synthesis against the IBR drawn there made
+      // it worse (bench reloc: templeRing 18 of 18 right before, 12 with 5 wrong after; KITTI-07
+      // 12 of 12 before, none after; docs/diminish.md). The keyframes this pose needs are made
+      // resident first: a relocalization may wait, a tracked frame never does.
+      renderer_.prefetch(result.tracking.pose, view_);
+      tracked = true;
+      result.relocalized = true;
     }
     result.times.relocalization = msSince(mark);
   }
