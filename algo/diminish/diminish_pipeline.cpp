@@ -1,6 +1,7 @@
 #include "algo/diminish/diminish_pipeline.h"
 
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <mutex>
 #include <stdexcept>
@@ -288,9 +289,17 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   // Geometric registration (4.1): track by synthesis from the last IBR image, else relocalize.
   bool tracked = have_pose_ && ibr_.valid() && trackFrom(ibr_, result.tracking);
   result.times.tracking = msSince(mark);
-  if (!tracked) {
-    result.tracking = relocalizer_.relocalize(live_grey_, view_, cv::Mat());
-    if (result.tracking.ok) {
+  // A track that only just passes the gate after a large jump (a still far from the last one)
+  // may have latched onto the wrong place: on dino one was 4.3 deg off with 32 of 39 corners. Such
+  // a frame is relocalized as well, and a relocalized pose wins. Video moves too little between
+  // frames for this to cost anything there.
+  const bool doubtful = tracked && result.tracking.inliers < options_.tracking.confident_inliers &&
+                        rotationAngleBetween(result.tracking.pose.rotation, pose_.rotation) * 180 / M_PI >
+                            options_.tracking.confident_motion_deg;
+  if (!tracked || doubtful) {
+    const TrackingResult found = relocalizer_.relocalize(live_grey_, view_, cv::Mat());
+    if (found.ok || !tracked) result.tracking = found;
+    if (found.ok) {
       // The relocalizer's pose is final: it was refined on its own inliers after a guided search
       // over the model's points. Refining it again by synthesis against the IBR drawn there made
       // it worse (bench reloc: templeRing 18 of 18 right before, 12 with 5 wrong after; KITTI-07

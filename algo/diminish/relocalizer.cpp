@@ -1,6 +1,7 @@
 #include "algo/diminish/relocalizer.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -68,7 +69,7 @@ cv::Ptr<cv::DescriptorMatcher> Relocalizer::makeMatcher() const {
   // Randomised k-d trees: an exhaustive L2 search of 128 floats against tens of thousands of
   // keyframe features would take most of the time budget.
   return cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
-                                            cv::makePtr<cv::flann::SearchParams>(64));
+                                            cv::makePtr<cv::flann::SearchParams>(32));
 }
 
 double Relocalizer::descriptorDistance(const cv::Mat& a, int row_a, const cv::Mat& b, int row_b) const {
@@ -482,6 +483,16 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     return result;
   }
 
+  using Clock = std::chrono::steady_clock;
+  times_ = {};
+  Clock::time_point mark = Clock::now();
+  const auto lap = [&mark] {
+    const Clock::time_point now = Clock::now();
+    const double ms = std::chrono::duration<double, std::milli>(now - mark).count();
+    mark = now;
+    return ms;
+  };
+
   // ---- Features in the live frame, away from the excluded region ----
   if (exclude.empty()) {
     feature_mask_.release();
@@ -494,6 +505,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     cv::compare(feature_mask_, 0, feature_mask_, cv::CMP_EQ);
   }
   detectSpread(live_grey, feature_mask_, keypoints_, descriptors_);
+  times_.features = lap();
   result.corners = int(keypoints_.size());
   if (result.corners < options_.min_relocalization_inliers) {
     result.failure = "too few features in the live frame";
@@ -532,8 +544,10 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     // ---- Votes of the nearest descriptors among all keyframes; the matches to the best-voted
     // keyframes and their neighbours, pooled ----
     retrieveByVotes(wanted);
+    times_.retrieval = lap();
     if (candidates_.empty()) return result;
     attempt(candidates_.front(), nullptr, gate);
+    times_.first_pose = lap();
   } else {
     // ---- Thumbnails: per candidate, ratio-test matches to its 3D points, EPnP + RANSAC; then
     // all the candidates' matches together (a view between two keyframes, as in the middle of a
@@ -605,6 +619,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       if (fine.ok && 2 * fine.inliers >= wide.inliers) result = fine;
     }
   }
+  times_.guided = lap();
   return result;
 }
 

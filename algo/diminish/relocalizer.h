@@ -69,6 +69,12 @@ class Relocalizer {
   // best candidate.
   TrackingResult relocalize(const cv::Mat& live_grey, const CameraIntrinsics& live_view, const cv::Mat& exclude);
 
+  // Where the last relocalize() spent its time (milliseconds), for bench reloc.
+  struct Times {
+    double features = 0, retrieval = 0, first_pose = 0, guided = 0;
+  };
+  const Times& lastTimes() const { return times_; }
+
   // The model keyframe indices the last relocalize() retrieved, best first.
   const std::vector<int>& lastCandidates() const { return candidates_; }
   // The live frame's features of the last relocalize().
@@ -117,6 +123,7 @@ class Relocalizer {
   BuildStats stats_;
   double point_tolerance_ = 0;  // points closer than this are one point seen in several keyframes
   bool from_stored_ = false;
+  Times times_;
 
   // Buffers of relocalize().
   cv::Mat small_, thumbnail_, weight_, small_mask_, feature_mask_, descriptors_, detected_descriptors_;

@@ -34,6 +34,10 @@ struct TrackingOptions {
   double min_inlier_ratio = 0.5;  // inliers / tracked points
   double max_rms_px = 2.0;        // RMS reprojection error of the inliers after refinement
   int roi_margin_px = 12;         // corners this close to the excluded region (the ROI) are left out
+  // A tracked pose with fewer inliers than this that turned more than confident_motion_deg from
+  // the last pose is doubtful: the frame is relocalized too (DiminishPipeline).
+  int confident_inliers = 60;
+  double confident_motion_deg = 2.0;
 
   // ---- Relocalization: keyframe retrieval, feature matching to their 3D points ----
   // The features of relocalization (relocalizer.h). SIFT survives the viewpoint change of a view

@@ -45,6 +45,7 @@ struct RelocArgs {
 struct Tally {
   size_t attempts = 0, right = 0, wrong = 0;
   std::vector<double> ms, rotation_deg, centre_fraction;  // errors of the accepted poses
+  std::vector<double> features_ms, retrieval_ms, first_pose_ms, guided_ms;  // the relocalizer's stages
 };
 
 double percentile(std::vector<double> v, double q) {
@@ -141,6 +142,11 @@ void runReloc(const RelocArgs& a) {
           const TrackingResult r = relocalizer.relocalize(grey, view, cv::Mat());
           const double ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
           count(tallies[lit][0], "relocalizer", p, j, held[j], r, r.ok, ms, a);
+          const Relocalizer::Times& stages = relocalizer.lastTimes();
+          tallies[lit][0].features_ms.push_back(stages.features);
+          tallies[lit][0].retrieval_ms.push_back(stages.retrieval);
+          tallies[lit][0].first_pose_ms.push_back(stages.first_pose);
+          tallies[lit][0].guided_ms.push_back(stages.guided);
 
           pipeline.reset();  // no prior: the next frame relocalizes
           ImageFrame frame;
@@ -159,8 +165,11 @@ void runReloc(const RelocArgs& a) {
       printRow(column, "relocalizer", tallies[lit][0]);
       printRow(column, "pipeline", tallies[lit][1]);
     }
-    std::fprintf(stderr, "bench reloc: %s: relocalizer build %.0f ms per block\n", spec.name.c_str(),
-                 spec.held_out.empty() ? 0.0 : build_ms / double(spec.held_out.size()));
+    const Tally& t = tallies[0][0];
+    std::fprintf(stderr, "bench reloc: %s: relocalizer build %.0f ms per block; per attempt (median ms): features %.1f, "
+                 "retrieval %.1f, first pose %.1f, guided search %.1f\n", spec.name.c_str(),
+                 spec.held_out.empty() ? 0.0 : build_ms / double(spec.held_out.size()), percentile(t.features_ms, 0.5),
+                 percentile(t.retrieval_ms, 0.5), percentile(t.first_pose_ms, 0.5), percentile(t.guided_ms, 0.5));
   }
   if (failed) exitCode() = 1;
 }
