@@ -85,18 +85,7 @@ void printRow(const std::string& column, const char* what, const Tally& t) {
 }
 
 void runReloc(const RelocArgs& a) {
-  const PathVariables variables = defaultPathVariables();
-  std::vector<fs::path> files(a.sequence_files.begin(), a.sequence_files.end());
-  const bool built_in = files.empty();
-  if (built_in) files = builtInSequenceFiles();
-  std::vector<SequenceFile> sequences;
-  for (const fs::path& file : files) {
-    auto spec = readSequenceFile(file, variables);
-    if (!spec) throw std::runtime_error(spec.error());
-    if (built_in && !a.sequences.empty() && std::find(a.sequences.begin(), a.sequences.end(), spec->name) == a.sequences.end())
-      continue;
-    sequences.push_back(*spec);
-  }
+  const std::vector<SequenceFile> sequences = selectSequences(a.sequence_files, a.sequences);
   const Settings& config = settings();
   const auto gpu = makeGpuContext();
   const DiminishOptions options = diminishOptionsFrom(config);

@@ -145,29 +145,8 @@ struct EvalArgs {
 
 const char* const kIbrAtReference = "IBR at reference poses";
 
-// The sequence files to run: those given, else the built-in ones (filtered by --sequence).
-std::vector<SequenceFile> sequencesToRun(const EvalArgs& a) {
-  const PathVariables variables = defaultPathVariables();
-  std::vector<SequenceFile> out;
-  std::vector<fs::path> files(a.sequence_files.begin(), a.sequence_files.end());
-  const bool built_in = files.empty();
-  if (built_in) files = builtInSequenceFiles();
-  if (files.empty()) throw std::runtime_error("no sequence files in " + (fs::path(DIMINISH_SOURCE_DIR) / "config/eval").string());
-  for (const fs::path& file : files) {
-    auto spec = readSequenceFile(file, variables);
-    if (!spec) throw std::runtime_error(spec.error());
-    if (built_in && !a.sequences.empty() && std::find(a.sequences.begin(), a.sequences.end(), spec->name) == a.sequences.end())
-      continue;
-    out.push_back(*spec);
-  }
-  for (const std::string& name : a.sequences)
-    if (std::none_of(out.begin(), out.end(), [&](const SequenceFile& s) { return s.name == name; }))
-      throw std::runtime_error("no sequence named " + name + (built_in ? " among the built-in ones (config/eval/)" : " among the files given"));
-  return out;
-}
-
 void runEval(const EvalArgs& a) {
-  const std::vector<SequenceFile> sequences = sequencesToRun(a);
+  const std::vector<SequenceFile> sequences = selectSequences(a.sequence_files, a.sequences);
   const Settings& config = settings();
   const auto gpu = makeGpuContext();
   const DiminishOptions options = diminishOptionsFrom(config);

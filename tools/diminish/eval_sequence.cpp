@@ -43,6 +43,25 @@ std::vector<fs::path> builtInSequenceFiles() {
   return files;
 }
 
+std::vector<SequenceFile> selectSequences(const std::vector<std::string>& given, const std::vector<std::string>& names) {
+  const PathVariables variables = defaultPathVariables();
+  std::vector<fs::path> files(given.begin(), given.end());
+  const bool built_in = files.empty();
+  if (built_in) files = builtInSequenceFiles();
+  if (files.empty()) throw std::runtime_error("no sequence files in " + (fs::path(DIMINISH_SOURCE_DIR) / "config/eval").string());
+  std::vector<SequenceFile> out;
+  for (const fs::path& file : files) {
+    auto spec = readSequenceFile(file, variables);
+    if (!spec) throw std::runtime_error(spec.error());
+    if (built_in && !names.empty() && std::find(names.begin(), names.end(), spec->name) == names.end()) continue;
+    out.push_back(*spec);
+  }
+  for (const std::string& name : names)
+    if (std::none_of(out.begin(), out.end(), [&](const SequenceFile& s) { return s.name == name; }))
+      throw std::runtime_error("no sequence named " + name + (built_in ? " among the built-in ones (config/eval/)" : " among the files given"));
+  return out;
+}
+
 namespace {
 
 // Field-by-field reading of one file: each error is "FILE: FIELD: why".

@@ -61,6 +61,11 @@ Result<SequenceFile> readSequenceFile(const std::filesystem::path& file, const P
 // The built-in sequence files: config/eval/*.toml of the source tree, by name.
 std::vector<std::filesystem::path> builtInSequenceFiles();
 
+// What `eval` and `bench reloc` run: the files given, else the built-in ones, of which `names`
+// (when any) picks some. Every file is read and checked first; throws std::runtime_error with the
+// first bad file's error, or naming a name no sequence has.
+std::vector<SequenceFile> selectSequences(const std::vector<std::string>& files, const std::vector<std::string>& names);
+
 // ---- Loading and pre-observing ----
 
 struct SequenceFrame {
