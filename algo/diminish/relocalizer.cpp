@@ -206,6 +206,21 @@ void Relocalizer::storeFeatures(TexturedModel& model) const {
   }
 }
 
+std::vector<size_t> Relocalizer::neighboursOf(size_t a, const std::vector<const WorldToCamera*>& poses) const {
+  std::vector<std::pair<double, size_t>> nearest;
+  const WorldToCamera& pa = *poses[a];
+  const double min_dot = std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180);
+  for (size_t b = 0; b < poses.size(); ++b) {
+    if (b == a || !poses[b] || pa.opticalAxis().dot(poses[b]->opticalAxis()) < min_dot) continue;
+    nearest.emplace_back((pa.cameraCentre() - poses[b]->cameraCentre()).norm(), b);
+  }
+  std::sort(nearest.begin(), nearest.end());
+  nearest.resize(std::min(nearest.size(), size_t(std::max(0, options_.relocalization_neighbours))));
+  std::vector<size_t> out;
+  for (const auto& n : nearest) out.push_back(n.second);
+  return out;
+}
+
 bool Relocalizer::buildFromStored(const TexturedModel& model) {
   const std::string kind = featureKind();
   const int type = binary() ? CV_8UC1 : CV_32FC1;
@@ -223,25 +238,16 @@ bool Relocalizer::buildFromStored(const TexturedModel& model) {
       entry.points.emplace_back(p.x(), p.y(), p.z());
       depths.push_back(kf.pose.apply(p.cast<double>()).z());
     }
-    stats_.triangulated += entry.points.size();  // as placed when they were stored
+    stats_.stored += entry.points.size();
     if (!kf.image.empty()) makeThumbnail(greyOf(kf.image, grey_buffer), cv::Mat(), entry.thumbnail, unused_weight);
     entries_.push_back(std::move(entry));
   }
   if (entries_.empty()) return false;
-  // Neighbours as build() chose them: the nearest camera centres among those looking the same way.
-  for (Entry& a : entries_) {
-    std::vector<std::pair<double, int>> nearest;
-    const WorldToCamera& pa = model.keyframes[size_t(a.keyframe)].pose;
-    for (size_t b = 0; b < entries_.size(); ++b) {
-      const WorldToCamera& pb = model.keyframes[size_t(entries_[b].keyframe)].pose;
-      if (&entries_[b] == &a || pa.opticalAxis().dot(pb.opticalAxis()) < std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180))
-        continue;
-      nearest.emplace_back((pa.cameraCentre() - pb.cameraCentre()).norm(), int(b));
-    }
-    std::sort(nearest.begin(), nearest.end());
-    nearest.resize(std::min(nearest.size(), size_t(std::max(0, options_.relocalization_neighbours))));
-    for (const auto& n : nearest) a.neighbours.push_back(n.second);
-  }
+  // Neighbours as build() chooses them.
+  std::vector<const WorldToCamera*> poses;
+  for (const Entry& e : entries_) poses.push_back(&model.keyframes[size_t(e.keyframe)].pose);
+  for (size_t a = 0; a < entries_.size(); ++a)
+    for (size_t b : neighboursOf(a, poses)) entries_[a].neighbours.push_back(int(b));
   finishBuild(depths);
   return true;
 }
@@ -324,7 +330,8 @@ void Relocalizer::build(const TexturedModel& model) {
   };
   std::vector<std::vector<Seen>> seen;  // per feature of the keyframe: its matches in the neighbours
   std::vector<std::vector<cv::DMatch>> knn;
-  std::vector<std::pair<double, size_t>> nearest;
+  std::vector<const WorldToCamera*> view_poses;  // none for a view without features
+  for (const KeyframeFeatures& v : views) view_poses.push_back(v.descriptors.empty() ? nullptr : &v.pose);
   std::vector<WorldToCamera> poses;
   std::vector<Eigen::Vector2d> normalised;
   std::vector<Eigen::Vector3d> point;
@@ -340,18 +347,9 @@ void Relocalizer::build(const TexturedModel& model) {
   };
   for (size_t a = 0; a < views.size(); ++a) {
     const KeyframeFeatures& va = views[a];
-    // Neighbours: the nearest camera centres among the keyframes that look the same way.
-    nearest.clear();
-    for (size_t b = 0; b < views.size(); ++b) {
-      if (b == a || views[b].descriptors.empty()) continue;
-      if (va.pose.opticalAxis().dot(views[b].pose.opticalAxis()) < std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180))
-        continue;
-      nearest.emplace_back((va.pose.cameraCentre() - views[b].pose.cameraCentre()).norm(), b);
-    }
-    std::sort(nearest.begin(), nearest.end());
-    nearest.resize(std::min(nearest.size(), size_t(std::max(0, options_.relocalization_neighbours))));
+    const std::vector<size_t> nearest = neighboursOf(a, view_poses);
     seen.assign(va.keypoints.size(), {});
-    for (const auto& [distance, b] : nearest) {
+    for (size_t b : nearest) {
       if (va.descriptors.empty()) break;
       const KeyframeFeatures& vb = views[b];
       const Eigen::Matrix3d f = fundamental(va, vb);
@@ -424,8 +422,7 @@ void Relocalizer::build(const TexturedModel& model) {
     if (int(entry.points.size()) < options_.min_relocalization_inliers) continue;
     makeThumbnail(va.grey, cv::Mat(), entry.thumbnail, unused_weight);
     view_entry[a] = int(entries_.size());
-    entry_neighbours.emplace_back();
-    for (const auto& n : nearest) entry_neighbours.back().push_back(n.second);
+    entry_neighbours.push_back(nearest);
     entries_.push_back(std::move(entry));
   }
   for (size_t e = 0; e < entries_.size(); ++e)
@@ -572,13 +569,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       attempt(entry.keyframe, nullptr, gate);
     }
     if (wanted > 1) {
-      object_.clear();
-      image_.clear();
-      for (size_t q = 0; q < pooled_.size(); ++q)
-        if (std::isfinite(pooled_[q].distance)) {
-          object_.push_back(pooled_[q].point);
-          image_.push_back(keypoints_[q].pt);
-        }
+      usePooledMatches();
       attempt(candidates_.front(), nullptr, gate);
     }
   }
@@ -747,6 +738,10 @@ void Relocalizer::guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k,
       if (best < pooled.distance) pooled = {float(best), p};
     }
   }
+  usePooledMatches();
+}
+
+void Relocalizer::usePooledMatches() {
   object_.clear();
   image_.clear();
   for (size_t q = 0; q < pooled_.size(); ++q)

@@ -56,6 +56,7 @@ class Relocalizer {
     size_t triangulated = 0;    // from the matches in neighbouring keyframes
     size_t mesh_confirmed = 0;  // at the mesh depth, which a neighbour's match agrees with
     size_t unconfirmed = 0;     // no neighbour agreed: left out
+    size_t stored = 0;          // taken as they were stored with the model
   };
   const BuildStats& buildStats() const { return stats_; }
 
@@ -94,6 +95,11 @@ class Relocalizer {
   // The neighbours of each entry (nearest camera centres among those looking the same way, as
   // build() matches them), the point tolerance and the index of every entry's descriptors.
   void finishBuild(const std::vector<double>& depths);
+  // The keyframes `a` is matched with: the relocalization_neighbours nearest camera centres among
+  // those whose optical axes are within relocalization_neighbour_max_deg (null poses left out).
+  std::vector<size_t> neighboursOf(size_t a, const std::vector<const WorldToCamera*>& poses) const;
+  // The pooled matches (pooled_) into object_ / image_.
+  void usePooledMatches();
   // Features spread over the image: featureBudget() of them, dealt out over a grid.
   void detectSpread(const cv::Mat& grey, const cv::Mat& mask, std::vector<cv::KeyPoint>& keypoints, cv::Mat& descriptors);
   int featureBudget() const;

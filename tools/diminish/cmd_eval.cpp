@@ -227,9 +227,9 @@ void runEval(const EvalArgs& a) {
       entry["held_out"] = json::array();
       for (const FrameBlock& b : spec.held_out) entry["held_out"].push_back(b.text());
       entry["models"] = notes;
+      entry["frames"] = columns[c].second.at("diminish").frames;
       for (const auto& [m, r] : columns[c].second) {
         const eval::RestorationScore score = r.scorer.result();
-        entry["frames"] = r.frames;
         entry["methods"][m] = {{"psnr_mask_db", score.psnr_mask}, {"ssim_mask", score.ssim_mask}, {"psnr_box_db", score.psnr_box},
                                {"ssim_box", score.ssim_box},      {"mask_pixels", score.mask_pixels}};
         if (r.pipeline) {

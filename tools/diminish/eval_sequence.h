@@ -101,7 +101,6 @@ struct PreparedBlock {
 // build fails, or no place for the box qualifies.
 PreparedBlock prepareBlock(const LoadedSequence& loaded, const FrameBlock& block, const Settings& config);
 
-// The simulated lighting change of a prepared block, in the model's frame and units.
 struct HeldFrame {
   cv::Mat occluded;       // as recorded, with the box pasted (what the system sees)
   cv::Mat truth;          // undistorted, untouched (lit like the input)
@@ -109,7 +108,8 @@ struct HeldFrame {
   cv::Mat mask;           // the box in the undistorted view
   double median_depth = 0;  // of the model's surface at the reference pose (model units; 0: none in view)
 };
-// The held-out frames with the box pasted, lit by the simulated change when `lit`.
+// The held-out frames with the box pasted, lit by the simulated change when `lit` (a gain ramp and
+// a moving point light, in the model's frame and units).
 std::vector<HeldFrame> makeHeldFrames(const PreparedBlock& p, const LoadedSequence& loaded, bool lit);
 
 }  // namespace diminish::tool
