@@ -212,8 +212,9 @@ case "$step" in
       grep -q " \./$f\$" "$work/deb-contents.txt" && ok "package has /$f" || fail "package lacks /$f"
     done < <(expected_files)
     if grep -Eq " \./(usr/local|home|tmp|work)/" "$work/deb-contents.txt"; then fail "package holds files outside /usr and /etc"; fi
-    dpkg-deb --fsys-tarfile "$deb" | tar -xOf - ./usr/lib/systemd/system/diminishd.service \
-      | grep -qx "ExecStart=/usr/bin/diminishd --config /etc/diminish/diminish.toml" \
+    # Captured first: under pipefail, grep -q quitting early would SIGPIPE tar and fail the pipe.
+    packaged_unit="$(dpkg-deb --fsys-tarfile "$deb" | tar -xOf - ./usr/lib/systemd/system/diminishd.service)"
+    grep -qx "ExecStart=/usr/bin/diminishd --config /etc/diminish/diminish.toml" <<<"$packaged_unit" \
       && ok "packaged unit: ExecStart=/usr/bin/diminishd --config /etc/diminish/diminish.toml" || fail "packaged unit's ExecStart"
 
     # Install into a scratch root: dpkg runs the maintainer scripts there with DPKG_ROOT set
@@ -229,7 +230,7 @@ case "$step" in
       cat "$work/dpkg-install.log"
       fail "dpkg --root -i"
     fi
-    dpkg_scratch -s diminish 2>/dev/null | grep -qx "Status: install ok installed" && ok "dpkg -s: install ok installed" \
+    grep -qx "Status: install ok installed" <<<"$(dpkg_scratch -s diminish 2>/dev/null || true)" && ok "dpkg -s: install ok installed" \
       || fail "dpkg --root -s diminish is not 'install ok installed'"
     grep -q '^diminish:' "$scratch/etc/passwd" && ok "postinst created the diminish user" || fail "no diminish user in the scratch /etc/passwd"
     for g in diminish render gpio video; do
@@ -317,7 +318,7 @@ case "$step" in
     [ "$(id -u)" -eq 0 ] || skip "installing with dpkg needs root"
     deb="$(deb_file)"
     [ -n "$deb" ] || { fail "no package (install.deb failed?)"; finish; }
-    if dpkg-query -W -f='${Status}' diminish 2>/dev/null | grep -q "install ok installed"; then
+    if [ "$(dpkg-query -W -f='${Status}' diminish 2>/dev/null || true)" = "install ok installed" ]; then
       skip "a diminish package is already installed here; not touching it"
     fi
     if dpkg -i "$deb" > "$work/dpkg-real.log" 2>&1; then ok "dpkg -i $(basename "$deb")"; else
