@@ -19,7 +19,7 @@ die() { echo "hil-prepare: error: $*" >&2; exit 1; }
 for tool in apt-get apt-cache dpkg make gcc-12 modprobe depmod cpio gzip flock; do
   command -v $tool >/dev/null 2>&1 || die "$tool is missing (tools/setup-debian.sh installs what the HIL suite needs)"
 done
-[ -x /bin/busybox ] && grep -qx switch_root <<<"$(busybox --list 2>/dev/null)" || die "/bin/busybox is missing (busybox-static)"
+[ -x /bin/busybox ] && busybox --list 2>/dev/null | grep -qx switch_root || die "/bin/busybox is missing (busybox-static)"
 ldd /bin/busybox >/dev/null 2>&1 && die "/bin/busybox is dynamically linked: install busybox-static"
 [ -f /usr/src/v4l2loopback.tar.bz2 ] || die "/usr/src/v4l2loopback.tar.bz2 is missing (v4l2loopback-source)"
 
