@@ -4,6 +4,7 @@ add_library(diminish_algo STATIC
   core/pose.cpp
   core/atomic_file.cpp
   core/frame_range.cpp
+  core/allocator_tuning.cpp
   model/triangle_fans.cpp
   model/image_codec.cpp
   model/model_schema.cpp

@@ -4,12 +4,14 @@
 
 #include <CLI/CLI.hpp>
 
+#include "algo/core/allocator_tuning.h"
 #include "config/settings.h"
 #include "daemon/daemon.h"
 #include "daemon/option_checks.h"
 #include "generated/build_config.h"
 
 int main(int argc, char** argv) {
+  diminish::keepLargeAllocationsInHeap();  // before any thread: see allocator_tuning.h
   diminish::daemon::blockDaemonSignals();  // before any thread exists (the daemon's worker starts in its constructor)
   CLI::App app{"diminishd: the diminished-reality appliance daemon (docs/daemon.md)"};
   std::string config_file;

@@ -1,6 +1,7 @@
 // diminish: the offline tool. Each capability adds its subcommand (see commands.h).
 #include <iostream>
 
+#include "algo/core/allocator_tuning.h"
 #include "generated/build_config.h"
 #include "tools/diminish/commands.h"
 
@@ -22,6 +23,7 @@ const Settings& settings() {
 }  // namespace diminish::tool
 
 int main(int argc, char** argv) {
+  diminish::keepLargeAllocationsInHeap();  // before any thread: see allocator_tuning.h
   using namespace diminish::tool;
   CLI::App app{"diminish: pre-observation-based diminished reality, offline tool"};
   app.require_subcommand(1);

@@ -1,0 +1,16 @@
+#pragma once
+// Process-wide malloc settings for the frame loop and relocalization, set once at start-up by each
+// program's main() before any thread exists.
+//
+// Why: OpenCV allocates its working images (a SIFT pyramid: ~30 buffers of 0.3-1.2 MB at 640x480)
+// on every call and frees them after. glibc serves blocks that large with a fresh mmap and returns
+// them with munmap, so every relocalization faulted its pyramid's pages in anew: SIFT took 109 ms
+// inside the daemon and the tools against 40 ms with the pages kept (bench reloc, templeRing,
+// docs/diminish.md). A fixed mmap threshold and a high trim threshold keep freed blocks in the
+// heap for the next call; memory is held at its high-water mark instead of going back and forth.
+namespace diminish {
+
+// Returns false if glibc refused a setting (the program runs on, only slower).
+bool keepLargeAllocationsInHeap();
+
+}  // namespace diminish

@@ -1,0 +1,28 @@
+// keepLargeAllocationsInHeap(): a working image of several MB, freed and allocated again (as
+// OpenCV does per call), stays in the heap instead of a fresh mmap each time (glibc's default
+// for blocks over 128 KiB), and freeing it does not hand the pages back.
+#include <cstdlib>
+#include <cstring>
+
+#include <gtest/gtest.h>
+#include <malloc.h>
+
+#include "algo/core/allocator_tuning.h"
+
+using namespace diminish;
+
+TEST(AllocatorTuning, LargeBlocksComeFromTheHeapAndStayThere) {
+  ASSERT_TRUE(keepLargeAllocationsInHeap());
+  constexpr size_t kBlock = 16u << 20;  // a 1280x720 float pyramid level is ~3.7 MB; over the default threshold
+  const struct mallinfo2 before = mallinfo2();
+  char* volatile block = static_cast<char*>(std::malloc(kBlock));
+  ASSERT_NE(block, nullptr);
+  std::memset(block, 1, kBlock);
+  const struct mallinfo2 held = mallinfo2();
+  EXPECT_EQ(held.hblks, before.hblks) << "the block was mmapped on its own";
+  std::free(block);
+  const struct mallinfo2 after = mallinfo2();
+  // Freed into the heap and kept: the main arena did not shrink back below the block.
+  EXPECT_GE(after.arena, kBlock) << "the heap was trimmed";
+  EXPECT_GE(after.fordblks, kBlock);
+}
