@@ -52,6 +52,8 @@ DiminishOptions diminishOptionsFrom(const Settings& settings) {
   o.background_photometric = c.background_photometric;
   o.render_downscale = c.render_downscale;
   o.stale_fraction = c.stale_fraction;
+  o.stale_margin = c.stale_margin;
+  o.stale_ceiling = c.stale_ceiling;
   o.stale_frames = c.stale_frames;
   return o;
 }

@@ -340,8 +340,12 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> bool& { return s.diminish.background_photometric; }),
       intChoiceOption("diminish.render_downscale", "The IBR image is drawn at the view size divided by this and scaled back up (2: a quarter of the fragment work, a softer fill; 0: 2 from 640 pixels across, else 1)", {0, 1, 2},
                 [](Settings& s) -> int& { return s.diminish.render_downscale; }),
-      realOption("diminish.stale_fraction", "Stale model: fraction of the textured pixels around the ROI whose local correlation with the model is lost (below 0.5) that says the model no longer matches", 0, 1,
+      realOption("diminish.stale_fraction", "Stale model: the least fraction of the textured pixels around the ROI whose local correlation with the model is lost that says the model no longer matches (the bound is learned: the median of the first stale_frames frames plus stale_margin, within stale_fraction..stale_ceiling)", 0, 1,
                 [](Settings& s) -> double& { return s.diminish.stale_fraction; }),
+      realOption("diminish.stale_margin", "Stale model: how far above the first frames' median the fraction must rise", 0, 1,
+                [](Settings& s) -> double& { return s.diminish.stale_margin; }),
+      realOption("diminish.stale_ceiling", "Stale model: the most the learned bound may be (a scene changed around the object reads about 0.9)", 0, 1,
+                [](Settings& s) -> double& { return s.diminish.stale_ceiling; }),
       intOption("diminish.stale_frames", "Stale model: frames in a row before the model is declared stale (or trusted again)", 1, 1000,
                 [](Settings& s) -> int& { return s.diminish.stale_frames; }),
       // [daemon]: diminishd (docs/daemon.md).

@@ -72,7 +72,9 @@ struct DiminishConfig {
   int tracking_downscale = 0;      // tracking by synthesis on images shrunk by this (1, 2, 4; 0 = auto)
   bool background_photometric = true;  // colour ratios on a worker thread, off the frame path
   int render_downscale = 0;        // the IBR drawn at the view size over this (1, 2; 0 = 2 from 640 px across) and scaled up
-  double stale_fraction = 0.5;     // of textured pixels around the ROI that no longer correlate with the model
+  double stale_fraction = 0.5;     // of textured pixels around the ROI that no longer correlate with the model: the bound's floor
+  double stale_margin = 0.2;       // the bound: the first frames' median plus this
+  double stale_ceiling = 0.85;     // ... and at most this
   int stale_frames = 10;
 };
 

@@ -170,6 +170,14 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   if (view_.width % r || view_.height % r) throw std::invalid_argument("diminish: the image size must be divisible by render_downscale");
   render_view_ = r == 1 ? view_ : view_.resized(view_.width / r, view_.height / r);
   if (options.background_photometric) worker_ = std::make_unique<PhotometricWorker>(photometric_, view_);
+  stale_samples_.reserve(size_t(std::max(1, options_.stale_frames)));
+  restartStaleCheck();
+}
+
+void DiminishPipeline::restartStaleCheck() {
+  stale_run_ = fresh_run_ = 0;
+  stale_samples_.clear();
+  stale_bound_ = options_.stale_ceiling;
 }
 
 DiminishPipeline::~DiminishPipeline() = default;  // worker_, declared last, stops first
@@ -194,6 +202,7 @@ void DiminishPipeline::setRois(std::vector<CylinderRoi> rois) {
     if (!why.empty()) throw std::invalid_argument("diminish: bad ROI: " + why);
   }
   rois_ = std::move(rois);
+  restartStaleCheck();  // another ring around another object
 }
 
 std::optional<CylinderRoi> DiminishPipeline::placeRoi(cv::Point2f pixel, double radius_px, double height_px) const {
@@ -206,7 +215,7 @@ void DiminishPipeline::reset() {
   have_pose_ = false;
   state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
   ibr_.frame = -1;
-  stale_run_ = fresh_run_ = 0;
+  restartStaleCheck();
   photometric_.reset();
   renderer_.setColourRatios(photometric_.ratios());
 }
@@ -216,7 +225,7 @@ void DiminishPipeline::setEnabled(bool enabled) {
   enabled_ = enabled;
   have_pose_ = false;
   ibr_.frame = -1;
-  stale_run_ = fresh_run_ = 0;
+  restartStaleCheck();
   state_ = enabled ? DiminishState::Relocalizing : DiminishState::Off;
 }
 
@@ -335,7 +344,17 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   // Stale model: the background around the ROI no longer looks like the model.
   if (!compositor_.empty()) {
     result.residual = compositor_.surroundResidual(live_bgr_, ibr_.colour, options_.stale_ring_px);
-    const bool mismatch = result.residual.textured > 0 && result.residual.structure_change > options_.stale_fraction;
+    const bool measured = result.residual.textured > 0;
+    if (measured && state_ != DiminishState::StaleModel && stale_samples_.size() < stale_samples_.capacity()) {
+      stale_samples_.push_back(result.residual.structure_change);
+      if (stale_samples_.size() == stale_samples_.capacity()) {
+        auto middle = stale_samples_.begin() + std::ptrdiff_t(stale_samples_.size() / 2);
+        std::nth_element(stale_samples_.begin(), middle, stale_samples_.end());
+        stale_bound_ = std::clamp(*middle + options_.stale_margin, options_.stale_fraction,
+                                  std::max(options_.stale_fraction, options_.stale_ceiling));
+      }
+    }
+    const bool mismatch = measured && result.residual.structure_change > stale_bound_;
     stale_run_ = mismatch ? stale_run_ + 1 : 0;
     fresh_run_ = mismatch ? 0 : fresh_run_ + 1;
   }

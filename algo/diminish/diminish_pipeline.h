@@ -58,9 +58,15 @@ struct DiminishOptions {
   bool background_photometric = true;
   // Stale model: in the ring around the ROI, the fraction of textured pixels whose local
   // correlation with the IBR is lost (RoiCompositor::Residual::structure_change; blind to
-  // lighting); above stale_fraction for stale_frames frames in a row the model is declared stale,
-  // and below it for as many frames it is trusted again.
+  // lighting); above the stale bound for stale_frames frames in a row the model is declared stale,
+  // and below it for as many frames it is trusted again. The bound is learned: the median of the
+  // first stale_frames frames measured since a (re)start plus stale_margin, kept within
+  // [stale_fraction, stale_ceiling] (stale_ceiling while it is being learned). A model coarser
+  // than its scene never correlates well (KITTI-07's street, 1659 vertices: 0.6-0.8 on right poses,
+  // the ViSP cube 0.1-0.3); a scene changed around the object reads ~0.9.
   double stale_fraction = 0.5;
+  double stale_margin = 0.2;  // about the spread of one sequence's own residual (cube 0.05-0.27, KITTI 0.61-0.79)
+  double stale_ceiling = 0.85;
   int stale_frames = 10;
   int stale_ring_px = 16;
 };
@@ -157,6 +163,9 @@ class DiminishPipeline {
   IbrFrame ibr_small_;  // render_downscale > 1: what the renderer drew
 
   int stale_run_ = 0, fresh_run_ = 0;
+  std::vector<double> stale_samples_;  // the first stale_frames residuals since a (re)start; capacity reserved
+  double stale_bound_ = 0;             // learned from them (stale_ceiling until they are in)
+  void restartStaleCheck();
   bool enabled_ = true;
   std::unique_ptr<PhotometricWorker> worker_;  // last: stopped before what it uses goes
 };

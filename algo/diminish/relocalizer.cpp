@@ -591,6 +591,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     guided.min_inlier_ratio = std::max(gate.min_inlier_ratio, options_.relocalization_guided_min_ratio);
     guidedMatches(first, k, options_.relocalization_guided_radius_px);
     const TrackingResult wide = attempt(keyframe, &first, guided);
+    bool confirmed = false;  // by the close solve
     if (wide.inliers >= 6 && options_.relocalization_final_px > 0) {
       // Closer, and solved with only the points that agree within relocalization_final_px: the
       // wide disc lets in points a few pixels off (features on contours, which move with the
@@ -607,7 +608,17 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       // The tight pose replaces the wide one when it passes and most of the wide one's inliers
       // agree with it; where only a minority do (templeRing: 100 of ~300, and 1.0 deg off where
       // the wide pose was 0.1), the bound cuts into the good points' own spread.
-      if (fine.ok && 2 * fine.inliers >= wide.inliers) result = fine;
+      if (fine.ok && 2 * fine.inliers >= wide.inliers) {
+        result = fine;
+        confirmed = true;
+      }
+    }
+    // A pose the close solve does not confirm needs more support: on dino such poses were right
+    // with 74 and 81 inliers and 1.3 degrees wrong with 33.
+    if (options_.relocalization_final_px > 0 && !confirmed && result.ok &&
+        result.inliers < options_.relocalization_unconfirmed_min_inliers) {
+      result.ok = false;
+      result.failure = "too few inliers for a pose the close solve does not confirm";
     }
   }
   times_.guided = lap();

@@ -47,7 +47,7 @@ struct TrackingOptions {
   Feature relocalization_feature = Feature::Sift;
   int orb_features = 1000;        // per image, when the feature is ORB
   int sift_features = 2000;       // per image, when the feature is SIFT
-  double sift_contrast_threshold = 0.02;  // cv::SIFT contrastThreshold (its default 0.04 finds too few on dino)
+  double sift_contrast_threshold = 0.01;  // cv::SIFT contrastThreshold (its default 0.04 finds too few on dino)
   // How the keyframes to match are found: by the correlation of blurred thumbnails, or by votes
   // of the live features' nearest descriptors in an index of every keyframe's features.
   enum class Retrieval { Thumbnails, Voting };
@@ -61,6 +61,7 @@ struct TrackingOptions {
   // (0: not at all); its pose, when it passes the gate, is the answer.
   double relocalization_final_px = 1.5;
   double relocalization_guided_min_ratio = 0.4;  // inliers / guided matches the guided solves need
+  int relocalization_unconfirmed_min_inliers = 50;  // a pose the close (final_px) solve does not confirm
   int min_relocalization_inliers = 25;
   double min_relocalization_inlier_ratio = 0.2;  // inliers / ratio-test matches
   double orb_ratio = 0.8;                  // Lowe's ratio test on descriptor distances (ORB and SIFT)

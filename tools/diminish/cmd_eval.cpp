@@ -70,6 +70,7 @@ void logFrame(const char* method, const PreparedBlock& p, size_t j, const Dimini
     std::fprintf(stderr, "; error %.2f deg, %.4g units", rotationAngleBetween(f.pose->rotation, r.rotation) * 180 / M_PI,
                  (f.pose->cameraCentre() - r.cameraCentre()).norm());
   }
+  if (f.residual.textured > 0) std::fprintf(stderr, "; ring structure change %.2f", f.residual.structure_change);
   if (!t.ok && t.failure[0]) std::fprintf(stderr, "; failure: %s", t.failure);
   std::fprintf(stderr, "\n");
 }

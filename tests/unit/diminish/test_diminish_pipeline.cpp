@@ -189,10 +189,10 @@ TEST_F(DiminishLoop, AHandPassingThroughDoesNotBreakTracking) {
   EXPECT_EQ(lost, 0u);
 }
 
-TEST_F(DiminishLoop, AStaleModelFallsBackToTheLiveFrameAndRecovers) {
-  const HeldOut& h = heldOut();
-  DiminishOptions options;
-  options.stale_frames = 4;
+namespace {
+// The held-out cube frames with the ring around the ROI turned upside down in frames [6, 16)
+// (something moved around the object since the capture); each frame's state.
+std::vector<DiminishState> statesAroundAChange(const HeldOut& h, const DiminishOptions& options) {
   DiminishPipeline pipeline(h.model, h.camera, options, RenderSettings{});
   const CylinderRoi roi = eval::boundingCylinder(h.box, 0.15);
   pipeline.setRois({roi});
@@ -217,11 +217,33 @@ TEST_F(DiminishLoop, AStaleModelFallsBackToTheLiveFrameAndRecovers) {
       EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0);
     }
   }
+  return states;
+}
+
+void expectTheChangeNoticedAndGone(const std::vector<DiminishState>& states, const DiminishOptions& options) {
   const auto stale_at = std::find(states.begin(), states.end(), DiminishState::StaleModel);
   ASSERT_NE(stale_at, states.end()) << "the changed scene was never noticed";
   EXPECT_LE(stale_at - states.begin(), 6 + options.stale_frames + 1);
   EXPECT_EQ(states.back(), DiminishState::Tracking) << "the model matches again once the change is gone";
   EXPECT_EQ(std::count(states.begin(), states.begin() + 6, DiminishState::StaleModel), 0);
+}
+}  // namespace
+
+TEST_F(DiminishLoop, AStaleModelFallsBackToTheLiveFrameAndRecovers) {
+  DiminishOptions options;
+  options.stale_frames = 4;
+  expectTheChangeNoticedAndGone(statesAroundAChange(heldOut(), options), options);
+}
+
+// The bound is learned from the first frames: with no floor, the cube's own residual around the
+// ROI (0.05-0.1 in the first frames, up to 0.25 after the change) is not a stale model, while the
+// change (0.9) still is. A fixed bound of stale_fraction = 0 would call every frame stale.
+TEST_F(DiminishLoop, TheStaleBoundIsLearnedFromTheFirstFramesDiminished) {
+  DiminishOptions options;
+  options.stale_frames = 4;
+  options.stale_fraction = 0;
+  options.stale_margin = 0.3;
+  expectTheChangeNoticedAndGone(statesAroundAChange(heldOut(), options), options);
 }
 
 TEST_F(DiminishLoop, SwitchedOffItOnlyUndistorts) {

@@ -166,7 +166,7 @@ TEST(RelocalizationStills, DinoFromScratchFarFromKeyframes) {
   const SetResult r = runSet("dino", "dino/dino_par.txt", kBlocks, variant());
   if (r.attempts < 0) GTEST_SKIP() << "dino not in the shared data (" << sharedData("dino") << ")";
   EXPECT_EQ(r.wrong, 0);
-  // Measured: 13-14 of 18; views 38-41 (a side no neighbouring keyframe sees enough of) and 20
-  // find 5-22 matches. The issue asks for 80% (15 of 18): not reached yet.
-  EXPECT_GE(r.accepted, r.attempts * 2 / 3);
+  // Measured: 15-16 of 18 (80% is the issue's target for this untextured object); views 38-40
+  // (a side no neighbouring keyframe sees enough of) find 11-23 matches.
+  EXPECT_GE(r.accepted, (r.attempts * 4 + 4) / 5);
 }
