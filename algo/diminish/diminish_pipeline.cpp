@@ -216,6 +216,7 @@ void DiminishPipeline::reset() {
   state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
   ibr_.frame = -1;
   restartStaleCheck();
+  relocalizer_.forgetRegisteredFrame();
   photometric_.reset();
   renderer_.setColourRatios(photometric_.ratios());
 }
@@ -226,6 +227,7 @@ void DiminishPipeline::setEnabled(bool enabled) {
   have_pose_ = false;
   ibr_.frame = -1;
   restartStaleCheck();
+  relocalizer_.forgetRegisteredFrame();
   state_ = enabled ? DiminishState::Relocalizing : DiminishState::Off;
 }
 
@@ -338,6 +340,12 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
 
   compositor_.buildMask(rois_, pose_, view_);
   compositor_.mask().copyTo(previous_exclude_);
+  // A relocalized frame joins the next relocalizations as one more keyframe (stills: the next
+  // view is one step from it and may be several from the model's keyframes), at the model's depth
+  // drawn at its pose, without the features on the object.
+  const bool drawn_here = ibr_.pose.rotation == pose_.rotation && ibr_.pose.translation == pose_.translation;
+  if (result.relocalized && drawn_here && options_.remember_relocalized_frames)
+    relocalizer_.rememberRegisteredFrame(ibr_.pose, ibr_.depth, ibr_.intrinsics, compositor_.mask());
   result.roi_pixels = size_t(cv::countNonZero(compositor_.mask()));
   result.times.mask = msSince(mark);
 

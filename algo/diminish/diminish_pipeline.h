@@ -56,6 +56,10 @@ struct DiminishOptions {
   // The colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted
   // and tracked (they are drawn from frame t+1 on either way); off: in line, after the composite.
   bool background_photometric = true;
+  // A relocalized frame joins the next relocalizations as one more keyframe
+  // (Relocalizer::rememberRegisteredFrame): stills far from the model's keyframes chain from the
+  // last view found.
+  bool remember_relocalized_frames = true;
   // Stale model: in the ring around the ROI, the fraction of textured pixels whose local
   // correlation with the IBR is lost (RoiCompositor::Residual::structure_change; blind to
   // lighting); above the stale bound for stale_frames frames in a row the model is declared stale,

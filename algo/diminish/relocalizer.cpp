@@ -232,6 +232,7 @@ bool Relocalizer::buildFromStored(const TexturedModel& model) {
     if (f.empty() || f.kind != kind || f.descriptors.type() != type || f.descriptors.rows != int(f.points.size())) continue;
     Entry entry;
     entry.keyframe = int(k);
+    entry.pose = kf.pose;
     entry.descriptors = f.descriptors;
     entry.pixels = f.pixels;
     for (const Eigen::Vector3f& p : f.points) {
@@ -410,6 +411,7 @@ void Relocalizer::build(const TexturedModel& model) {
     }
     Entry entry;
     entry.keyframe = va.keyframe;
+    entry.pose = va.pose;
     for (size_t i = 0; i < va.keypoints.size(); ++i) {
       if (!placed[i]) continue;
       (placed[i] == 2 ? stats_.triangulated : stats_.mesh_confirmed)++;
@@ -480,6 +482,7 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     return result;
   }
 
+  live_view_ = live_view;
   using Clock = std::chrono::steady_clock;
   times_ = {};
   Clock::time_point mark = Clock::now();
@@ -525,13 +528,17 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
       have_best = true;
     }
   };
+  bool replaced = false;  // by the last attempt
   const auto attempt = [&](int keyframe, const WorldToCamera* guess, const PoseSolver::Gate& with) {
     TrackingResult a;
     a.corners = result.corners;
     a.tracked = int(object_.size());
     a.keyframe = keyframe;
     solver_.solve(object_, image_, k, guess, with, a);
+    const bool had = have_best;
+    const TrackingResult before = result;
     keepBetter(a);
+    replaced = !had || result.inliers != before.inliers || result.ok != before.ok || result.keyframe != before.keyframe;
     return a;
   };
 
@@ -574,14 +581,35 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     }
   }
 
+  // ---- A frame registered since, as one more keyframe: ratio-test matches to its points ----
+  bool through_registered = false;
+  if (!registered_.points.empty()) {
+    knn_.clear();
+    cv::BFMatcher(binary() ? cv::NORM_HAMMING : cv::NORM_L2).knnMatch(descriptors_, registered_.descriptors, knn_, 2);
+    object_.clear();
+    image_.clear();
+    for (const auto& m : knn_) {
+      if (m.empty() || (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance))) continue;
+      object_.push_back(registered_.points[size_t(m[0].trainIdx)]);
+      image_.push_back(keypoints_[size_t(m[0].queryIdx)].pt);
+    }
+    attempt(registered_.keyframe, nullptr, gate);
+    through_registered = replaced;
+  }
+
   // ---- Guided search: the candidates' (and their neighbours') points projected with the best
   // pose so far, matched near where they land, solved again: twice, the second time closer ----
   if (options_.relocalization_guided_search && result.inliers >= 6) {
-    for (size_t c = 0; c < candidates_.size() && c < wanted; ++c) {
-      const auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& e) { return e.keyframe == candidates_[c]; });
-      const size_t e = size_t(it - entries_.begin());
-      use_[e] = 1;
-      for (int n : entries_[e].neighbours) use_[size_t(n)] = 1;
+    guide_with_registered_ = through_registered;
+    if (through_registered) {
+      for (size_t e : registered_.near) use_[e] = 1;
+    } else {
+      for (size_t c = 0; c < candidates_.size() && c < wanted; ++c) {
+        const auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& e) { return e.keyframe == candidates_[c]; });
+        const size_t e = size_t(it - entries_.begin());
+        use_[e] = 1;
+        for (int n : entries_[e].neighbours) use_[size_t(n)] = 1;
+      }
     }
     const int keyframe = result.keyframe;
     const WorldToCamera first = result.pose;
@@ -623,6 +651,58 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
   }
   times_.guided = lap();
   return result;
+}
+
+void Relocalizer::rememberRegisteredFrame(const WorldToCamera& pose, const cv::Mat& depth, const CameraIntrinsics& depth_view,
+                                          const cv::Mat& exclude) {
+  registered_.points.clear();
+  registered_.near.clear();
+  if (depth.empty() || depth.type() != CV_32FC1 || depth.cols != depth_view.width || depth.rows != depth_view.height ||
+      live_view_.width <= 0 || entries_.empty())
+    return;
+  const bool masked = !exclude.empty() && exclude.type() == CV_8UC1 && exclude.cols == live_view_.width &&
+                      exclude.rows == live_view_.height;
+  const double sx = double(depth_view.width) / live_view_.width, sy = double(depth_view.height) / live_view_.height;
+  const CameraToWorld to_world = pose.inverse();
+  std::vector<int> rows;
+  for (size_t i = 0; i < keypoints_.size(); ++i) {
+    const cv::Point2f& px = keypoints_[i].pt;
+    if (masked && exclude.at<uchar>(std::clamp(int(px.y), 0, exclude.rows - 1), std::clamp(int(px.x), 0, exclude.cols - 1)))
+      continue;
+    const int u = int((px.x + 0.5) * sx), v = int((px.y + 0.5) * sy);
+    if (u < 1 || v < 1 || u >= depth.cols - 1 || v >= depth.rows - 1) continue;
+    // The surface there, and the same around it: a feature on a silhouette takes no depth.
+    const float z = depth.at<float>(v, u);
+    if (!(z > 0) || !std::isfinite(z)) continue;
+    bool flat = true;
+    for (int dv = -1; dv <= 1 && flat; ++dv)
+      for (int du = -1; du <= 1 && flat; ++du) {
+        const float n = depth.at<float>(v + dv, u + du);
+        flat = n > 0 && std::abs(n - z) <= 0.02f * z;
+      }
+    if (!flat) continue;
+    const Eigen::Vector3d camera((px.x - live_view_.cx) / live_view_.fx * z, (px.y - live_view_.cy) / live_view_.fy * z, z);
+    const Eigen::Vector3d world = to_world.apply(camera);
+    registered_.points.emplace_back(float(world.x()), float(world.y()), float(world.z()));
+    rows.push_back(int(i));
+  }
+  if (int(registered_.points.size()) < options_.min_relocalization_inliers) {
+    registered_.points.clear();
+    return;
+  }
+  registered_.descriptors.create(int(rows.size()), descriptors_.cols, descriptors_.type());
+  for (size_t r = 0; r < rows.size(); ++r) descriptors_.row(rows[r]).copyTo(registered_.descriptors.row(int(r)));
+  // The entries nearest it, as build() chooses a keyframe's neighbours, for the guided search.
+  std::vector<std::pair<double, size_t>> nearest;
+  const double min_dot = std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180);
+  for (size_t e = 0; e < entries_.size(); ++e)
+    if (pose.opticalAxis().dot(entries_[e].pose.opticalAxis()) >= min_dot)
+      nearest.emplace_back((pose.cameraCentre() - entries_[e].pose.cameraCentre()).norm(), e);
+  std::sort(nearest.begin(), nearest.end());
+  const size_t keep = size_t(std::max(1, options_.relocalization_neighbours + options_.retrieval_candidates));
+  for (size_t n = 0; n < nearest.size() && n < keep; ++n) registered_.near.push_back(nearest[n].second);
+  registered_.keyframe = registered_.near.empty() ? -1 : entries_[registered_.near.front()].keyframe;
+  if (registered_.near.empty()) registered_.points.clear();
 }
 
 void Relocalizer::retrieveByVotes(size_t wanted) {
@@ -718,11 +798,9 @@ void Relocalizer::guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k,
   const Eigen::Matrix3d r = pose.rotation;
   const Eigen::Vector3d t = pose.translation;
   const double radius2 = radius_px * radius_px;
-  for (size_t e = 0; e < entries_.size(); ++e) {
-    if (!use_[e]) continue;
-    const Entry& entry = entries_[e];
-    for (size_t i = 0; i < entry.points.size(); ++i) {
-      const cv::Point3f& p = entry.points[i];
+  const auto matchNear = [&](const std::vector<cv::Point3f>& points, const cv::Mat& descriptors) {
+    for (size_t i = 0; i < points.size(); ++i) {
+      const cv::Point3f& p = points[i];
       const Eigen::Vector3d c = r * Eigen::Vector3d(p.x, p.y, p.z) + t;
       if (!(c.z() > 0)) continue;
       const double u = k(0, 0) * c.x() / c.z() + k(0, 2), v = k(1, 1) * c.y() / c.z() + k(1, 2);
@@ -735,7 +813,7 @@ void Relocalizer::guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k,
           for (int q : live_cells_[size_t(y * columns + x)]) {
             const double du = keypoints_[size_t(q)].pt.x - u, dv = keypoints_[size_t(q)].pt.y - v;
             if (du * du + dv * dv > radius2) continue;
-            const double d = descriptorDistance(descriptors_, q, entry.descriptors, int(i));
+            const double d = descriptorDistance(descriptors_, q, descriptors, int(i));
             if (d < best) {
               second = best;
               best = d;
@@ -748,7 +826,10 @@ void Relocalizer::guidedMatches(const WorldToCamera& pose, const cv::Matx33d& k,
       Pooled& pooled = pooled_[size_t(best_q)];
       if (best < pooled.distance) pooled = {float(best), p};
     }
-  }
+  };
+  for (size_t e = 0; e < entries_.size(); ++e)
+    if (use_[e]) matchNear(entries_[e].points, entries_[e].descriptors);
+  if (guide_with_registered_) matchNear(registered_.points, registered_.descriptors);
   usePooledMatches();
 }
 

@@ -70,6 +70,18 @@ class Relocalizer {
   // best candidate.
   TrackingResult relocalize(const cv::Mat& live_grey, const CameraIntrinsics& live_view, const cv::Mat& exclude);
 
+  // A frame registered since the model was built (stills: the last view found) joins the next
+  // relocalizations as one more keyframe: a view three ring steps from the model's keyframes is
+  // one step from its neighbour. Takes the features of the last relocalize() call, so call it for
+  // that frame, with the pose accepted for it, the model's depth drawn there (CV_32F camera z,
+  // 0 = none) and its intrinsics (the view's, maybe scaled), and `exclude` (CV_8U, live size,
+  // non-zero = the ROI: features on the object to remove are not the model's). Features at a
+  // depth edge are left out. forgetRegisteredFrame(): back to the model's keyframes alone.
+  void rememberRegisteredFrame(const WorldToCamera& pose, const cv::Mat& depth, const CameraIntrinsics& depth_view,
+                               const cv::Mat& exclude);
+  void forgetRegisteredFrame() { registered_.points.clear(); }
+  size_t registeredFramePoints() const { return registered_.points.size(); }
+
   // Where the last relocalize() spent its time (milliseconds), for bench reloc.
   struct Times {
     double features = 0, retrieval = 0, first_pose = 0, guided = 0;
@@ -84,6 +96,7 @@ class Relocalizer {
  private:
   struct Entry {
     int keyframe = -1;                // index in the model's keyframes
+    WorldToCamera pose;
     cv::Mat descriptors;              // one row per point (ORB CV_8U, SIFT CV_32F)
     std::vector<cv::Point3f> points;  // world positions of the features
     cv::Mat thumbnail;                // CV_32F, blurred
@@ -148,6 +161,17 @@ class Relocalizer {
   };
   std::vector<Pooled> pooled_;  // per live feature: its closest match
   std::vector<std::vector<int>> live_cells_;  // the live features per cell of the guided search's grid
+  CameraIntrinsics live_view_;  // of the last relocalize()
+
+  // rememberRegisteredFrame(): its features with their points, and the model's entries nearest it
+  // (their points join the guided search from a pose found through it).
+  struct Registered {
+    cv::Mat descriptors;
+    std::vector<cv::Point3f> points;
+    std::vector<size_t> near;  // entry indices
+    int keyframe = -1;         // the nearest entry's keyframe
+  } registered_;
+  bool guide_with_registered_ = false;  // its points join this guided search (the pose came through it)
 };
 
 // Gives the keyframes of `model` the relocalization features of `options`, to be stored with it

@@ -2,20 +2,26 @@
 // model captured on frames 0..55, a textured 3D box pasted into frames 56..79 at a fixed place in
 // the scene, and the fail-safes: a frame that cannot be tracked, a hand passing through, a scene
 // that changed since the capture, diminishing switched off.
+#include <algorithm>
 #include <cmath>
+#include <string>
 #include <memory>
 #include <optional>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "algo/capture/capture_session.h"
+#include "algo/capture/offline_build.h"
 #include "algo/diminish/diminish_pipeline.h"
 #include "algo/diminish/roi.h"
 #include "algo/eval/box_placement.h"
 #include "algo/eval/dr_metrics.h"
 #include "algo/eval/occluder.h"
+#include "config/settings.h"
+#include "hal/camera/datasets/readers.h"
 #include "tests/unit/diminish/test_tracking_data.h"
 #include "tests/unit/render/gpu_test_support.h"
 
@@ -289,4 +295,60 @@ TEST_F(DiminishLoop, KeepsItsModelAlive) {
     EXPECT_EQ(out.size(), cv::Size(h.camera.width, h.camera.height));
   }
   EXPECT_TRUE(watch.expired()) << "the model outlived the pipeline that alone held it";
+}
+
+// Stills far from the keyframes (Middlebury dino, views 36-41 held out, the model built offline
+// from the other 42): view 38 is three ring steps from the nearest keyframe and finds too few
+// matches in the model alone, but one step from view 37, which the loop has just relocalized. A
+// relocalized frame joins the next relocalization as one more keyframe at the model's depth.
+TEST(DiminishStills, ARelocalizedViewLeadsToTheNextOne) {
+  const std::string par = std::string(DIMINISH_SHARED_DIR) + "/data/dino/dino_par.txt";
+  const auto dataset = hal::readMiddlebury(par);
+  if (!dataset) GTEST_SKIP() << "dino not in the shared data (" << par << ")";
+  if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
+  std::vector<cv::Mat> images;
+  for (const auto& v : dataset->views) images.push_back(cv::imread(v.image_path.string(), cv::IMREAD_COLOR));
+  std::vector<PosedImage> training;
+  for (int i = 0; i < int(images.size()); ++i)
+    if (i < 36 || i > 41)
+      training.push_back({images[size_t(i)], *dataset->intrinsicsOf(size_t(i)), *dataset->views[size_t(i)].ground_truth, 0,
+                          dataset->views[size_t(i)].name});
+  const OfflineResult built = buildFromPosedImages(training, loadSettings("").capture);
+  ASSERT_TRUE(built.message.empty()) << built.message;
+  const auto model = std::make_shared<const TexturedModel>(built.model);
+  const WorldToCamera& truth = *dataset->views[38].ground_truth;
+  std::vector<double> depths;
+  for (const auto& v : model->vertices)
+    if (const double z = truth.apply(v.cast<double>()).z(); z > 0) depths.push_back(z);
+  std::nth_element(depths.begin(), depths.begin() + std::ptrdiff_t(depths.size() / 2), depths.end());
+  const double depth = depths[depths.size() / 2];
+
+  for (const bool remember : {false, true}) {
+    DiminishOptions options;
+    options.remember_relocalized_frames = remember;
+    DiminishPipeline pipeline(model, *dataset->intrinsicsOf(36), options, RenderSettings{});
+    cv::Mat out;
+    std::optional<WorldToCamera> view_37, view_38;
+    for (int i = 36; i <= 38; ++i) {
+      ImageFrame frame;
+      frame.image = images[size_t(i)];
+      frame.sequence = uint64_t(i);
+      frame.source_index = i;
+      const DiminishFrameResult r = pipeline.process(frame, out);
+      if (i == 37) view_37 = r.pose;
+      if (i == 38) view_38 = r.pose;
+    }
+    ASSERT_TRUE(view_37) << "view 37, two steps from keyframe 35, is found from the model alone";
+    if (!remember) {
+      // Measured: 11-20 matches to the model, refused. If this starts to pass, the model alone
+      // finds view 38 and this test no longer shows the registered frame's part.
+      EXPECT_FALSE(view_38) << "view 38 was found from the model alone";
+      continue;
+    }
+    ASSERT_TRUE(view_38) << "view 38 not found through view 37";
+    const double rotation_deg = rotationAngleBetween(view_38->rotation, truth.rotation) * 180 / M_PI;
+    const double centre = (view_38->cameraCentre() - truth.cameraCentre()).norm() / depth;
+    EXPECT_LE(rotation_deg, 1.0);
+    EXPECT_LE(centre, 0.02);
+  }
 }
