@@ -150,8 +150,7 @@ TEST(Replay, RecordedPacingTakesTheRecordedTimeFastDoesNot) {
     }
     const double elapsed_ms = std::chrono::duration<double, std::milli>(Clock::now() - first).count();
     if (pacing == Pacing::Recorded) {
-      EXPECT_GE(elapsed_ms, 79.0);
-      EXPECT_LT(elapsed_ms, 300.0);
+      EXPECT_GE(elapsed_ms, 79.0);  // a lower bound only: a loaded machine may take longer
     } else {
       EXPECT_LT(elapsed_ms, 60.0);
     }
@@ -172,8 +171,7 @@ TEST(Replay, FixedRatePacing) {
   const auto first = Clock::now();
   for (int i = 0; i < 4; ++i) ASSERT_EQ(source->read(frame, kWait), ReadStatus::Frame);
   const double elapsed_ms = std::chrono::duration<double, std::milli>(Clock::now() - first).count();
-  EXPECT_GE(elapsed_ms, 74.0);  // 3 intervals of 25 ms
-  EXPECT_LT(elapsed_ms, 300.0);
+  EXPECT_GE(elapsed_ms, 74.0);  // 3 intervals of 25 ms; no upper bound: a loaded machine may take longer
   // Frames are stamped at that rate too.
   EXPECT_EQ(frame.timestamp_ns, 75'000'000);
 

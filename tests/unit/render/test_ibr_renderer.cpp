@@ -7,6 +7,8 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <thread>
 
 #include <opencv2/imgproc.hpp>
@@ -374,49 +376,80 @@ TEST_F(IbrRendererTest, ResidencyCacheHonoursItsBudgetAsTheViewMoves) {
 }
 
 namespace {
-// Keyframe images that take `delay` each to load, as from a slow disk.
-class SlowImages : public KeyframeImageSource {
+// Keyframe images whose loads block until open() (a disk that does not answer). Checked by
+// structure, not by the clock: render() returns while every load is still blocked.
+class BlockedImages : public KeyframeImageSource {
  public:
-  SlowImages(const TexturedModel& model, std::chrono::milliseconds delay) : model_(model), delay_(delay) {}
+  explicit BlockedImages(const TexturedModel& model) : model_(model) {}
   bool load(size_t index, cv::Mat& image, std::string& why) override {
-    std::this_thread::sleep_for(delay_);
+    ++started;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      opened_.wait(lock, [this] { return open_; });
+    }
     ++loads;
     return model_.load(index, image, why);
   }
-  std::atomic<int> loads{0};
+  void open() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      open_ = true;
+    }
+    opened_.notify_all();
+  }
+  std::atomic<int> started{0}, loads{0};
 
  private:
   ModelKeyframeImages model_;
-  std::chrono::milliseconds delay_;
+  std::mutex mutex_;
+  std::condition_variable opened_;
+  bool open_ = false;
 };
 }  // namespace
 
 TEST_F(IbrRendererTest, RenderNeverWaitsForAKeyframeImage) {
   const TexturedModel& model = smallScene().model;
-  auto slow = std::make_shared<SlowImages>(model, std::chrono::milliseconds(150));
+  auto blocked = std::make_shared<BlockedImages>(model);
+  // Should render() wait for a load, the loads would never end: a watchdog opens them after a
+  // minute so that the test fails instead of hanging.
+  std::atomic<bool> rendered{false}, watchdog_opened{false};
+  std::thread watchdog([&] {
+    for (int i = 0; i < 600 && !rendered; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (!rendered) {
+      watchdog_opened = true;
+      blocked->open();
+    }
+  });
   IbrRenderer renderer;
-  renderer.setModel(model, slow);
+  renderer.setModel(model, blocked);
   IbrFrame frame;
-  // The first frame asks for its keyframes and draws with none: nothing is resident yet.
-  renderer.render(heldOutPose(), smallView(), frame);
   std::vector<cv::Mat> channels;
-  cv::split(frame.colour, channels);
-  const int early = cv::countNonZero(channels[3]);
-  const auto start = std::chrono::steady_clock::now();
-  for (int i = 0; i < 5; ++i) renderer.render(heldOutPose(), smallView(), frame);
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  EXPECT_LT(ms, 150.0) << "5 frames took as long as one image load: render() waited";
-  // The images arrive in the background and later frames use them.
+  int covered_while_blocked = 0;
+  for (int i = 0; i < 6; ++i) {
+    renderer.render(heldOutPose(), smallView(), frame);
+    cv::split(frame.colour, channels);
+    covered_while_blocked += cv::countNonZero(channels[3]);
+  }
+  rendered = true;
+  const int loaded_while_rendering = blocked->loads.load();
+  EXPECT_FALSE(watchdog_opened) << "render() waited for a keyframe image";
+  EXPECT_EQ(loaded_while_rendering, 0);
+  EXPECT_EQ(covered_while_blocked, 0) << "drew with keyframes that were never loaded";
+  // The loads were asked for in the background and were under way.
+  for (int i = 0; i < 200 && blocked->started.load() == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_GT(blocked->started.load(), 0);
+  // Once the images arrive, later frames use them.
+  blocked->open();
   int late = 0;
-  for (int i = 0; i < 200 && late < 8000; ++i) {
+  for (int i = 0; i < 500 && late < 8000; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     renderer.render(heldOutPose(), smallView(), frame);
     cv::split(frame.colour, channels);
     late = cv::countNonZero(channels[3]);
   }
-  EXPECT_EQ(early, 0);
   EXPECT_GE(late, 8000);
-  EXPECT_GT(slow->loads.load(), 0);
+  EXPECT_GT(blocked->loads.load(), 0);
+  watchdog.join();
 }
 
 TEST_F(IbrRendererTest, DownscaledTexturesUseAQuarterOfTheMemory) {
