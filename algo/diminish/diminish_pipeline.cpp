@@ -343,8 +343,8 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   // A relocalized frame joins the next relocalizations as one more keyframe (stills: the next
   // view is one step from it and may be several from the model's keyframes), at the model's depth
   // drawn at its pose, without the features on the object.
-  const bool drawn_here = ibr_.pose.rotation == pose_.rotation && ibr_.pose.translation == pose_.translation;
-  if (result.relocalized && drawn_here && options_.remember_relocalized_frames)
+  if (result.relocalized && options_.remember_relocalized_frames && ibr_.pose.rotation == pose_.rotation &&
+      ibr_.pose.translation == pose_.translation)  // the depth was drawn for this frame's pose
     relocalizer_.rememberRegisteredFrame(ibr_.pose, ibr_.depth, ibr_.intrinsics, compositor_.mask());
   result.roi_pixels = size_t(cv::countNonZero(compositor_.mask()));
   result.times.mask = msSince(mark);
@@ -353,9 +353,10 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   if (!compositor_.empty()) {
     result.residual = compositor_.surroundResidual(live_bgr_, ibr_.colour, options_.stale_ring_px);
     const bool measured = result.residual.textured > 0;
-    if (measured && state_ != DiminishState::StaleModel && stale_samples_.size() < stale_samples_.capacity()) {
+    const size_t wanted = size_t(std::max(1, options_.stale_frames));  // reserved at construction
+    if (measured && state_ != DiminishState::StaleModel && stale_samples_.size() < wanted) {
       stale_samples_.push_back(result.residual.structure_change);
-      if (stale_samples_.size() == stale_samples_.capacity()) {
+      if (stale_samples_.size() == wanted) {
         auto middle = stale_samples_.begin() + std::ptrdiff_t(stale_samples_.size() / 2);
         std::nth_element(stale_samples_.begin(), middle, stale_samples_.end());
         stale_bound_ = std::clamp(*middle + options_.stale_margin, options_.stale_fraction,

@@ -167,7 +167,7 @@ class DiminishPipeline {
   IbrFrame ibr_small_;  // render_downscale > 1: what the renderer drew
 
   int stale_run_ = 0, fresh_run_ = 0;
-  std::vector<double> stale_samples_;  // the first stale_frames residuals since a (re)start; capacity reserved
+  std::vector<double> stale_samples_;  // the first stale_frames residuals since a (re)start (reserved)
   double stale_bound_ = 0;             // learned from them (stale_ceiling until they are in)
   void restartStaleCheck();
   bool enabled_ = true;

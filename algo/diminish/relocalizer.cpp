@@ -206,19 +206,23 @@ void Relocalizer::storeFeatures(TexturedModel& model) const {
   }
 }
 
-std::vector<size_t> Relocalizer::neighboursOf(size_t a, const std::vector<const WorldToCamera*>& poses) const {
+std::vector<size_t> Relocalizer::nearestCameras(const WorldToCamera& pose, const std::vector<const WorldToCamera*>& poses,
+                                                size_t count, size_t skip) const {
   std::vector<std::pair<double, size_t>> nearest;
-  const WorldToCamera& pa = *poses[a];
   const double min_dot = std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180);
   for (size_t b = 0; b < poses.size(); ++b) {
-    if (b == a || !poses[b] || pa.opticalAxis().dot(poses[b]->opticalAxis()) < min_dot) continue;
-    nearest.emplace_back((pa.cameraCentre() - poses[b]->cameraCentre()).norm(), b);
+    if (b == skip || !poses[b] || pose.opticalAxis().dot(poses[b]->opticalAxis()) < min_dot) continue;
+    nearest.emplace_back((pose.cameraCentre() - poses[b]->cameraCentre()).norm(), b);
   }
   std::sort(nearest.begin(), nearest.end());
-  nearest.resize(std::min(nearest.size(), size_t(std::max(0, options_.relocalization_neighbours))));
+  nearest.resize(std::min(nearest.size(), count));
   std::vector<size_t> out;
   for (const auto& n : nearest) out.push_back(n.second);
   return out;
+}
+
+std::vector<size_t> Relocalizer::neighboursOf(size_t a, const std::vector<const WorldToCamera*>& poses) const {
+  return nearestCameras(*poses[a], poses, size_t(std::max(0, options_.relocalization_neighbours)), a);
 }
 
 bool Relocalizer::buildFromStored(const TexturedModel& model) {
@@ -521,24 +525,22 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
   const cv::Matx33d k = live_view.cameraMatrix();
   result.failure = "no keyframe matched";
   bool have_best = false;
+  bool replaced = false;  // by the last attempt
   const auto keepBetter = [&](const TrackingResult& attempt) {
     // One that passes the gate beats one that does not, then more inliers.
-    if (!have_best || (attempt.ok && !result.ok) || (attempt.ok == result.ok && attempt.inliers > result.inliers)) {
+    replaced = !have_best || (attempt.ok && !result.ok) || (attempt.ok == result.ok && attempt.inliers > result.inliers);
+    if (replaced) {
       result = attempt;
       have_best = true;
     }
   };
-  bool replaced = false;  // by the last attempt
   const auto attempt = [&](int keyframe, const WorldToCamera* guess, const PoseSolver::Gate& with) {
     TrackingResult a;
     a.corners = result.corners;
     a.tracked = int(object_.size());
     a.keyframe = keyframe;
     solver_.solve(object_, image_, k, guess, with, a);
-    const bool had = have_best;
-    const TrackingResult before = result;
     keepBetter(a);
-    replaced = !had || result.inliers != before.inliers || result.ok != before.ok || result.keyframe != before.keyframe;
     return a;
   };
 
@@ -692,15 +694,12 @@ void Relocalizer::rememberRegisteredFrame(const WorldToCamera& pose, const cv::M
   }
   registered_.descriptors.create(int(rows.size()), descriptors_.cols, descriptors_.type());
   for (size_t r = 0; r < rows.size(); ++r) descriptors_.row(rows[r]).copyTo(registered_.descriptors.row(int(r)));
-  // The entries nearest it, as build() chooses a keyframe's neighbours, for the guided search.
-  std::vector<std::pair<double, size_t>> nearest;
-  const double min_dot = std::cos(options_.relocalization_neighbour_max_deg * M_PI / 180);
-  for (size_t e = 0; e < entries_.size(); ++e)
-    if (pose.opticalAxis().dot(entries_[e].pose.opticalAxis()) >= min_dot)
-      nearest.emplace_back((pose.cameraCentre() - entries_[e].pose.cameraCentre()).norm(), e);
-  std::sort(nearest.begin(), nearest.end());
-  const size_t keep = size_t(std::max(1, options_.relocalization_neighbours + options_.retrieval_candidates));
-  for (size_t n = 0; n < nearest.size() && n < keep; ++n) registered_.near.push_back(nearest[n].second);
+  // The entries nearest it, chosen as a keyframe's neighbours are, for the guided search: as many
+  // as the retrieved candidates and their neighbours would bring in.
+  std::vector<const WorldToCamera*> poses;
+  for (const Entry& e : entries_) poses.push_back(&e.pose);
+  const size_t count = size_t(std::max(1, options_.relocalization_neighbours + options_.retrieval_candidates));
+  registered_.near = nearestCameras(pose, poses, count, poses.size());
   registered_.keyframe = registered_.near.empty() ? -1 : entries_[registered_.near.front()].keyframe;
   if (registered_.near.empty()) registered_.points.clear();
 }

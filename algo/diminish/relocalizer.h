@@ -80,7 +80,6 @@ class Relocalizer {
   void rememberRegisteredFrame(const WorldToCamera& pose, const cv::Mat& depth, const CameraIntrinsics& depth_view,
                                const cv::Mat& exclude);
   void forgetRegisteredFrame() { registered_.points.clear(); }
-  size_t registeredFramePoints() const { return registered_.points.size(); }
 
   // Where the last relocalize() spent its time (milliseconds), for bench reloc.
   struct Times {
@@ -111,6 +110,10 @@ class Relocalizer {
   // The keyframes `a` is matched with: the relocalization_neighbours nearest camera centres among
   // those whose optical axes are within relocalization_neighbour_max_deg (null poses left out).
   std::vector<size_t> neighboursOf(size_t a, const std::vector<const WorldToCamera*>& poses) const;
+  // The `count` nearest camera centres to `pose` among `poses` whose optical axes are within
+  // relocalization_neighbour_max_deg of its own (null poses and index `skip` left out).
+  std::vector<size_t> nearestCameras(const WorldToCamera& pose, const std::vector<const WorldToCamera*>& poses,
+                                     size_t count, size_t skip) const;
   // The pooled matches (pooled_) into object_ / image_.
   void usePooledMatches();
   // Features spread over the image: featureBudget() of them, dealt out over a grid.
