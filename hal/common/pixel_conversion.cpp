@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
+#include <limits>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -151,29 +152,34 @@ const std::vector<PixelFormat>& capturePreference() {
 }
 
 int minimalStride(PixelFormat format, int width) {
+  if (width < 0) return -1;
+  int64_t bytes = 0;  // in 64 bits: a width from a driver or a file may be anything
   switch (format) {
     case PixelFormat::YUYV:
-    case PixelFormat::UYVY: return width * 2;
+    case PixelFormat::UYVY: bytes = int64_t(width) * 2; break;
     case PixelFormat::NV12:
-    case PixelFormat::GREY: return width;
+    case PixelFormat::GREY: bytes = width; break;
     case PixelFormat::RGB24:
-    case PixelFormat::BGR24: return width * 3;
+    case PixelFormat::BGR24: bytes = int64_t(width) * 3; break;
     case PixelFormat::MJPEG: return 0;
   }
-  return 0;
+  return bytes > std::numeric_limits<int>::max() ? -1 : int(bytes);
 }
 
 size_t imageBytes(PixelFormat format, int width, int height, int stride) {
-  if (format == PixelFormat::MJPEG) return 0;
-  const size_t luma = size_t(stride) * height;
-  return format == PixelFormat::NV12 ? luma + size_t(stride) * ((height + 1) / 2) : luma;
+  if (format == PixelFormat::MJPEG || stride <= 0 || height <= 0) return 0;
+  const size_t luma = size_t(stride) * size_t(height);
+  return format == PixelFormat::NV12 ? luma + size_t(stride) * ((size_t(height) + 1) / 2) : luma;
 }
 
 Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, int width, int height, int stride,
                           cv::Mat& out) {
   if (width <= 0 || height <= 0) return Failure{"image size " + std::to_string(width) + "x" + std::to_string(height)};
   if (format == PixelFormat::MJPEG) {
-    if (size < 4 || data[0] != 0xff || data[1] != 0xd8) {
+    // A JPEG starts with SOI and a marker (FF D8 FF): what OpenCV's JPEG decoder looks for. Without
+    // the third byte, imdecode would hand the buffer to whichever other decoder claims it (a DICOM
+    // signature at byte 128 reached gdcm, which abort()s on a short stream: found by fuzzing).
+    if (size < 4 || data[0] != 0xff || data[1] != 0xd8 || data[2] != 0xff) {
       return Failure{"MJPEG buffer of " + std::to_string(size) + " bytes holds no JPEG image"};
     }
     try {
@@ -188,7 +194,11 @@ Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, 
     }
     return {};
   }
-  if (stride < minimalStride(format, width)) {
+  const int minimal_stride = minimalStride(format, width);
+  if (minimal_stride < 0) {
+    return Failure{std::string(toString(format)) + " width " + std::to_string(width) + " is too large for a line"};
+  }
+  if (stride < minimal_stride) {
     return Failure{std::string(toString(format)) + " stride " + std::to_string(stride) + " is shorter than a line"};
   }
   if ((format == PixelFormat::YUYV || format == PixelFormat::UYVY || format == PixelFormat::NV12) && (width % 2)) {
@@ -198,7 +208,7 @@ Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, 
     return Failure{"NV12 needs an even height, got " + std::to_string(height)};
   }
   // The last line need not be padded to the stride.
-  const size_t needed = imageBytes(format, width, height, stride) - (stride - minimalStride(format, width));
+  const size_t needed = imageBytes(format, width, height, stride) - size_t(stride - minimal_stride);
   if (size < needed) {
     return Failure{std::string(toString(format)) + " buffer of " + std::to_string(size) + " bytes, " +
                    std::to_string(needed) + " needed for " + std::to_string(width) + "x" + std::to_string(height)};
@@ -208,7 +218,7 @@ Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, 
     case PixelFormat::YUYV: cv::cvtColor(cv::Mat(height, width, CV_8UC2, p, stride), out, cv::COLOR_YUV2BGR_YUYV); break;
     case PixelFormat::UYVY: cv::cvtColor(cv::Mat(height, width, CV_8UC2, p, stride), out, cv::COLOR_YUV2BGR_UYVY); break;
     case PixelFormat::NV12:
-      cv::cvtColor(cv::Mat(height * 3 / 2, width, CV_8UC1, p, stride), out, cv::COLOR_YUV2BGR_NV12);
+      cv::cvtColor(cv::Mat(int(int64_t(height) * 3 / 2), width, CV_8UC1, p, stride), out, cv::COLOR_YUV2BGR_NV12);
       break;
     case PixelFormat::GREY: cv::Mat(height, width, CV_8UC1, p, stride).copyTo(out); break;
     case PixelFormat::RGB24: cv::cvtColor(cv::Mat(height, width, CV_8UC3, p, stride), out, cv::COLOR_RGB2BGR); break;

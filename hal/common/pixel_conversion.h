@@ -30,7 +30,8 @@ std::string fourccToString(uint32_t code);  // "YUYV", or hex for unprintable co
 // Formats in the order a capture prefers them when the caller names none: cheap conversions first.
 const std::vector<PixelFormat>& capturePreference();
 
-// Minimal bytes per line and per image (0 for MJPEG, whose size varies).
+// Minimal bytes per line and per image (0 for MJPEG, whose size varies). minimalStride is -1 for
+// a negative width or a line longer than an int holds; imageBytes is 0 for a stride or height <= 0.
 int minimalStride(PixelFormat format, int width);
 size_t imageBytes(PixelFormat format, int width, int height, int stride);
 

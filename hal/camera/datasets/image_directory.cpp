@@ -2,6 +2,8 @@
 #include <algorithm>
 #include <array>
 #include <cctype>
+#include <cstring>
+#include <fstream>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -71,7 +73,19 @@ Result<std::vector<fs::path>> listImageFiles(const fs::path& dir) {
   return images;
 }
 
+bool hasReplayImageSignature(const uint8_t* b, size_t n) {
+  auto starts = [&](std::string_view magic) { return n >= magic.size() && std::memcmp(b, magic.data(), magic.size()) == 0; };
+  return starts("\x89PNG\r\n\x1a\n") || starts("\xff\xd8\xff") || starts("BM") || starts("II*\0") ||
+         starts("MM\0*") || (n >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6');
+}
+
 Result<cv::Size> probeImageSize(const fs::path& image) {
+  std::ifstream in(image, std::ios::binary);
+  std::array<char, 8> head{};
+  in.read(head.data(), head.size());
+  if (!in && in.gcount() == 0) return Failure{image.string() + ": missing or not a readable image"};
+  if (!hasReplayImageSignature(reinterpret_cast<const uint8_t*>(head.data()), size_t(in.gcount())))
+    return Failure{image.string() + ": not a PNG, JPEG, PNM, BMP or TIFF image"};
   try {
     const cv::Mat decoded = cv::imread(image.string(), cv::IMREAD_UNCHANGED | cv::IMREAD_IGNORE_ORIENTATION);
     if (decoded.empty()) return Failure{image.string() + ": missing or not a readable image"};

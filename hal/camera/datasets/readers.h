@@ -26,7 +26,12 @@ bool naturalLess(std::string_view a, std::string_view b);
 bool hasImageExtension(const std::filesystem::path& file);
 // The image files directly in `dir`, in natural order of their file names. Fails when there are none.
 Result<std::vector<std::filesystem::path>> listImageFiles(const std::filesystem::path& dir);
-// Width and height of an image file (decodes it once).
+// True when `bytes` begin like one of the formats replay reads (PNG, JPEG, PNM P1-P6, BMP, TIFF).
+// Checked before a decoder sees a recorded file: OpenCV's imdecode/imread hand the bytes to
+// whichever of its decoders claims them, whatever the file's name, and one of those (gdcm, for a
+// DICOM signature) abort()s the process on a malformed stream.
+bool hasReplayImageSignature(const uint8_t* bytes, size_t size);
+// Width and height of an image file (decodes it once; a file that is no replay image is refused).
 Result<cv::Size> probeImageSize(const std::filesystem::path& image);
 // A folder of images without timestamps or poses; `intrinsics` (if any) apply to every view.
 Result<Dataset> readImageDirectory(const std::filesystem::path& dir,

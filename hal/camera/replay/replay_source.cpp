@@ -15,6 +15,8 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "hal/camera/datasets/readers.h"
+
 namespace diminish::hal {
 
 namespace fs = std::filesystem;
@@ -85,6 +87,10 @@ class DatasetFeed final : public FrameFeed {
   bool decode(cv::Mat& out, std::string& error) override {
     const fs::path& path = dataset_.views[position_].image_path;
     if (!readWholeFile(path, file_bytes_, error)) return false;
+    if (!hasReplayImageSignature(file_bytes_.data(), file_bytes_.size())) {
+      error = path.string() + ": not a PNG, JPEG, PNM, BMP or TIFF image";
+      return false;
+    }
     // Never decode into a caller's sub-image; images too small to mark are not worth reusing.
     if (!out.isContinuous() || out.total() * out.elemSize() < kMarks) out.release();
     // imdecode reuses `out` when the size and type match, but when it finds no decoder or cannot

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
+#include <limits>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -140,4 +142,38 @@ TEST(PixelConversion, RefusesBadBuffers) {
   EXPECT_FALSE(convertFromMat(cv::Mat(3, 3, CV_8UC3), PixelFormat::NV12, bytes));
   EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_16UC1), PixelFormat::GREY, bytes));
   EXPECT_FALSE(convertFromMat(cv::Mat(4, 4, CV_8UC3), PixelFormat::MJPEG, bytes));
+}
+
+// Found by fuzz_pixel_conversion (tests/fuzz/regressions): a width from a driver or a file of
+// 805306374 made `width * 3` overflow an int (undefined behaviour, caught by the sanitizer suite).
+// Sizes out of range are refused with a reason; the byte counts never wrap.
+TEST(PixelConversion, SizesOutOfRangeAreRefusedWithoutOverflow) {
+  EXPECT_EQ(minimalStride(PixelFormat::RGB24, 805306374), -1);
+  EXPECT_EQ(minimalStride(PixelFormat::YUYV, std::numeric_limits<int>::max()), -1);
+  EXPECT_EQ(minimalStride(PixelFormat::GREY, -4), -1);
+  EXPECT_EQ(minimalStride(PixelFormat::GREY, std::numeric_limits<int>::max()), std::numeric_limits<int>::max());
+  EXPECT_EQ(imageBytes(PixelFormat::GREY, 4, -3, 4), 0u);
+  EXPECT_EQ(imageBytes(PixelFormat::NV12, 4, 4, -8), 0u);
+  const uint8_t bytes[16] = {};
+  cv::Mat out;
+  const Result<void> wide = convertToMat(PixelFormat::RGB24, bytes, sizeof bytes, 805306374, 2, 0, out);
+  ASSERT_FALSE(wide);
+  EXPECT_NE(wide.error().find("too large"), std::string::npos) << wide.error();
+  EXPECT_FALSE(convertToMat(PixelFormat::GREY, bytes, sizeof bytes, 4, 4, -4, out));
+  EXPECT_FALSE(convertToMat(PixelFormat::NV12, bytes, sizeof bytes, 4, 2, std::numeric_limits<int>::max(), out));
+}
+
+// Found by fuzz_pixel_conversion: an "MJPEG" frame with FF D8 but no marker after it, and a DICOM
+// signature at byte 128, went from imdecode to gdcm, which abort()ed the process on the short
+// stream. Such a frame is refused before any decoder sees it.
+TEST(PixelConversion, AnMjpegFrameThatIsNoJpegNeverReachesAnotherDecoder) {
+  std::vector<uint8_t> frame(140, 0xb0);
+  frame[0] = 0xff;
+  frame[1] = 0xd8;
+  frame[2] = 0x05;
+  std::memcpy(frame.data() + 128, "DICM", 4);
+  cv::Mat out;
+  const Result<void> converted = convertToMat(PixelFormat::MJPEG, frame.data(), frame.size(), 16, 12, 0, out);
+  ASSERT_FALSE(converted);
+  EXPECT_NE(converted.error().find("no JPEG"), std::string::npos) << converted.error();
 }

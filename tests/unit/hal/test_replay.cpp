@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "hal/camera/datasets/readers.h"
 #include "hal/camera/replay/open_replay_source.h"
 #include "tests/unit/hal/hal_test_support.h"
 
@@ -144,15 +145,16 @@ TEST(Replay, RecordedPacingTakesTheRecordedTimeFastDoesNot) {
     ImageFrame frame;
     // From before the first read: the schedule starts when that read picks its frame.
     const Clock::time_point first = Clock::now();
+    // Fast never waits for a frame's time: each read succeeds with no time to wait at all. (By
+    // structure, not by a wall-clock bound, which a loaded machine would break.)
+    const std::chrono::milliseconds wait = pacing == Pacing::Fast ? std::chrono::milliseconds(0) : kWait;
     for (int i = 0; i < 5; ++i) {
-      ASSERT_EQ(source->read(frame, kWait), ReadStatus::Frame);
+      ASSERT_EQ(source->read(frame, wait), ReadStatus::Frame) << toString(pacing) << " frame " << i;
       EXPECT_EQ(frame.timestamp_ns, 1305031102100000000 + i * 20'000'000);
     }
     const double elapsed_ms = std::chrono::duration<double, std::milli>(Clock::now() - first).count();
     if (pacing == Pacing::Recorded) {
       EXPECT_GE(elapsed_ms, 79.0);  // a lower bound only: a loaded machine may take longer
-    } else {
-      EXPECT_LT(elapsed_ms, 60.0);
     }
     EXPECT_EQ(source->read(frame, kWait), ReadStatus::EndOfStream);
   }
@@ -303,6 +305,28 @@ TEST(Replay, AnUndecodableFileIsSkippedNotTheEnd) {
   EXPECT_EQ(frame.source_index, 2);
   EXPECT_EQ(source->read(frame, kWait), ReadStatus::EndOfStream);
   EXPECT_EQ(source->framesSkipped(), 1u);
+}
+
+// A recorded file that only looks like a DICOM image (the signature at byte 128, a stream cut
+// short) used to reach OpenCV's gdcm decoder, which abort()s the process: now it is one more
+// unreadable frame, refused by its first bytes before any decoder sees it (found by fuzzing).
+TEST(Replay, AFileNoReplayFormatClaimsNeverReachesADecoder) {
+  TempDir tmp;
+  writeGrey(tmp / "a1.png", 1);
+  std::string dicom(128, '\xb0');
+  dicom[0] = '\xff';
+  dicom[1] = '\xd8';
+  dicom[2] = '\x05';
+  dicom += "DICM\xb0";
+  diminish::test::writeText(tmp / "a2.png", dicom);
+  auto source = open(tmp.path().string(), fastSource());
+  ASSERT_TRUE(source);
+  ImageFrame frame;
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Frame);
+  EXPECT_EQ(source->read(frame, kWait), ReadStatus::Skipped);
+  EXPECT_THAT(source->lastError(), HasSubstr("not a PNG, JPEG, PNM, BMP or TIFF image"));
+  EXPECT_FALSE(diminish::hal::probeImageSize(tmp / "a2.png"));
+  EXPECT_TRUE(diminish::hal::probeImageSize(tmp / "a1.png"));
 }
 
 // A looping replay whose every frame is unreadable ends instead of spinning over them forever.
