@@ -59,8 +59,11 @@ std::optional<Eigen::Matrix3d> eightPointRansac(const std::vector<Eigen::Vector3
       const double ratio = double(count) / double(n);
       const double p_fail = 1 - std::pow(ratio, 8);
       if (p_fail <= 1e-12) break;
-      const double needed = std::ceil(std::log(0.001) / std::log(p_fail));  // huge when p_fail ~ 1
-      if (needed < iterations) iterations = int(needed) + 1;
+      // p_fail rounds to 1 when the inlier ratio is small (ratio^8 below double's epsilon): the
+      // log is 0 and `needed` -inf, which made int(needed) undefined (in practice INT_MIN, ending
+      // the search after one hypothesis; found by UBSan). Only a finite bound may shorten it.
+      const double needed = std::ceil(std::log(0.001) / std::log(p_fail));
+      if (std::isfinite(needed) && needed > 0 && needed < iterations) iterations = int(needed) + 1;
     }
   }
   if (best_count < 8) return std::nullopt;
