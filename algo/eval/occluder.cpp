@@ -186,7 +186,15 @@ cv::Mat makeOccluderTexture(int size, uint32_t seed) {
   const int thickness = std::max(1, size / 96);
   for (int i = 0; i < 24; ++i) {
     const cv::Scalar ink = i % 2 ? cv::Scalar(255, 255, 255) : cv::Scalar(0, 0, 0);
-    const cv::Point a(rng.uniform(0, size), rng.uniform(0, size)), b(rng.uniform(0, size), rng.uniform(0, size));
+    // One draw per statement: the order in which a constructor's arguments are evaluated is
+    // unspecified (GCC goes right to left, clang left to right), and with the draws inside one
+    // call the "deterministic" texture differed between compilers. GCC's order is kept, so that
+    // the figures measured with it stay as they were.
+    const int ay = rng.uniform(0, size);
+    const int ax = rng.uniform(0, size);
+    const int by = rng.uniform(0, size);
+    const int bx = rng.uniform(0, size);
+    const cv::Point a(ax, ay), b(bx, by);
     if (i % 3 == 0)
       cv::circle(texture, a, rng.uniform(size / 40 + 1, size / 12 + 2), ink, cv::FILLED, cv::LINE_8);
     else

@@ -128,7 +128,11 @@ Scene makeHeightField(const HeightFieldOptions& o) {
     const double tilt = std::acos(cos_t), azimuth = 2 * M_PI * unit(rng);
     const Eigen::Vector3d eye =
         o.distance * Eigen::Vector3d(std::sin(tilt) * std::cos(azimuth), std::sin(tilt) * std::sin(azimuth), std::cos(tilt));
-    const Eigen::Vector3d target(o.aim_jitter * (2 * unit(rng) - 1), o.aim_jitter * (2 * unit(rng) - 1), 0.0);
+    // One draw per statement (argument order is unspecified; GCC's right-to-left order kept, so
+    // that the models it made stay the same and clang builds make the same ones).
+    const double target_y = o.aim_jitter * (2 * unit(rng) - 1);
+    const double target_x = o.aim_jitter * (2 * unit(rng) - 1);
+    const Eigen::Vector3d target(target_x, target_y, 0.0);
     Keyframe kf;
     kf.id = i;
     kf.intrinsics = intrinsics;
