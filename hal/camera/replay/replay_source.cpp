@@ -37,10 +37,13 @@ class FrameFeed {
 
 namespace {
 
-// FFmpeg first: the other backends (GStreamer) print warnings for every file they refuse.
+// Only the backends that read files, FFmpeg first (GStreamer prints warnings for every file it
+// refuses). Not CAP_ANY: it also tries the camera backends, and gphoto2's autodetection scans the
+// USB bus (and leaks what libusb lists: found by LeakSanitizer) for a file it cannot read anyway.
 bool openCapture(cv::VideoCapture& capture, const fs::path& file) {
-  if (capture.open(file.string(), cv::CAP_FFMPEG) && capture.isOpened()) return true;
-  return capture.open(file.string(), cv::CAP_ANY) && capture.isOpened();
+  for (const int backend : {cv::CAP_FFMPEG, cv::CAP_OPENCV_MJPEG, cv::CAP_GSTREAMER})
+    if (capture.open(file.string(), backend) && capture.isOpened()) return true;
+  return false;
 }
 
 int64_t nsFromRate(int64_t index, double fps) { return std::llround(static_cast<double>(index) * 1e9 / fps); }
