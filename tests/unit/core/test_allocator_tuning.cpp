@@ -11,7 +11,20 @@
 
 using namespace diminish;
 
+// Under AddressSanitizer or ThreadSanitizer malloc is the sanitizer's, which has no mallopt:
+// glibc's heap is what this checks, so those builds skip it (and say so).
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define DIMINISH_SANITIZER_MALLOC 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define DIMINISH_SANITIZER_MALLOC 1
+#endif
+#endif
+
 TEST(AllocatorTuning, LargeBlocksComeFromTheHeapAndStayThere) {
+#ifdef DIMINISH_SANITIZER_MALLOC
+  GTEST_SKIP() << "a sanitizer's allocator replaces glibc's heap (no mallopt)";
+#endif
   ASSERT_TRUE(keepLargeAllocationsInHeap());
   constexpr size_t kBlock = 16u << 20;  // a 1280x720 float pyramid level is ~3.7 MB; over the default threshold
   const struct mallinfo2 before = mallinfo2();
