@@ -129,6 +129,10 @@ json Daemon::status() const {
                  {"frames_dropped", engine_->framesDropped()},
                  {"frames_skipped", engine_->framesSkipped()},
                  {"last_frame_ms", engine_->lastFrameMs()}};
+  const Engine::LatencySummary latency = engine_->latency();
+  source["latency"] = {{"frames", latency.frames}, {"p50_ms", latency.p50_ms}, {"p99_ms", latency.p99_ms},
+                       {"max_ms", latency.max_ms}};
+  source["texture_bytes"] = engine_->textureBytes();
   if (const auto k = engine_->camera()) source["calibration"] = {{"width", k->width}, {"height", k->height}, {"fx", k->fx}};
   json s = {{"state", toString(mode_)},
             {"degraded", degraded},

@@ -1,5 +1,6 @@
 #include "daemon/engine.h"
 
+#include <algorithm>
 #include <condition_variable>
 #include <filesystem>
 
@@ -48,6 +49,25 @@ Engine::Engine(EngineConfig config, EventLoop& loop, EngineListener& listener)
     : config_(std::move(config)), loop_(loop), listener_(listener) {}
 
 Engine::~Engine() { stop(); }
+
+Engine::LatencySummary Engine::latency() const {
+  std::array<float, kLatencyWindow> window;
+  size_t n = 0;
+  {
+    std::lock_guard lock(latency_mutex_);
+    n = std::min(latency_count_, kLatencyWindow);
+    std::copy_n(latency_ms_.begin(), n, window.begin());
+  }
+  LatencySummary summary;
+  if (n == 0) return summary;
+  std::sort(window.begin(), window.begin() + n);
+  auto at = [&](double q) { return double(window[std::min(n - 1, size_t(q * double(n - 1) + 0.5))]); };
+  summary.frames = n;
+  summary.p50_ms = at(0.50);
+  summary.p99_ms = at(0.99);
+  summary.max_ms = double(window[n - 1]);
+  return summary;
+}
 
 void Engine::start() {
   render_heartbeat_ns_ = hal::monotonicNowNs();
@@ -542,7 +562,14 @@ void Engine::renderLoop() {
       s.output_failed = false;
     }
     ++frames_processed_;
-    last_frame_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+    const double frame_ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+    last_frame_ms_ = frame_ms;
+    {
+      std::lock_guard lock(latency_mutex_);
+      latency_ms_[latency_count_ % kLatencyWindow] = float(frame_ms);
+      ++latency_count_;
+    }
+    texture_bytes_ = s.pipeline ? s.pipeline->renderer().textureBytes() : 0;
   }
   // GL objects go before the context.
   s.pipeline.reset();

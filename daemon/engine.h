@@ -5,6 +5,7 @@
 // between frames, and hears back through Listener calls posted to the loop thread.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -135,6 +136,14 @@ class Engine {
   uint64_t framesSkipped() const { return frames_skipped_; }  // unreadable frames a replay passed over
   std::optional<CameraIntrinsics> camera() const;
   double lastFrameMs() const { return last_frame_ms_; }
+  // Per-frame processing time over the last kLatencyWindow frames (0 before the first frame).
+  struct LatencySummary {
+    size_t frames = 0;  // in the window
+    double p50_ms = 0, p99_ms = 0, max_ms = 0;
+  };
+  LatencySummary latency() const;
+  // The renderer's keyframe texture cache (colour + depth layers), 0 without a diminish pipeline.
+  size_t textureBytes() const { return texture_bytes_; }
   std::string outputDescription() const;
   std::string gpuDescription() const;
   // The render thread went round its loop recently (watchdog).
@@ -170,6 +179,12 @@ class Engine {
   static constexpr size_t kMaxSkipReports = 8;
   std::set<std::string> skipped_reported_;  // capture thread only
   std::atomic<double> last_frame_ms_{0};
+  // A fixed ring (no allocation per frame), copied and sorted only when status asks.
+  static constexpr size_t kLatencyWindow = 512;
+  mutable std::mutex latency_mutex_;
+  std::array<float, kLatencyWindow> latency_ms_{};
+  size_t latency_count_ = 0;  // frames ever recorded
+  std::atomic<size_t> texture_bytes_{0};
   std::atomic<int64_t> render_heartbeat_ns_{0};
   std::thread capture_thread_, render_thread_;
 };

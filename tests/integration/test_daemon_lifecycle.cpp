@@ -6,6 +6,7 @@
 // diminishes it, and the snapshot's output inside the box is scored against the untouched frame.
 // Then SIGTERM in the middle of a save: a clean exit, and the model is intact.
 #include <filesystem>
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <fstream>
@@ -113,6 +114,15 @@ TEST(DaemonLifecycle, CaptureSaveRestartDiminishSnapshot) {
         << status.dump() << "\n" << daemon.log();
     EXPECT_EQ(status["state"], "diminishing");
     EXPECT_GT(status["diminish"]["frames_diminished"].get<int>(), 12) << status.dump();
+    // What the soak watches: the latency window holds the frames processed so far (up to its
+    // 512), its quantiles are ordered, and the renderer's keyframe textures are counted.
+    const json& latency = status["source"]["latency"];
+    EXPECT_EQ(latency["frames"].get<int64_t>(), std::min<int64_t>(512, status["source"]["frames_processed"].get<int64_t>()))
+        << status.dump();
+    EXPECT_GT(latency["p50_ms"].get<double>(), 0.0);
+    EXPECT_LE(latency["p50_ms"].get<double>(), latency["p99_ms"].get<double>());
+    EXPECT_LE(latency["p99_ms"].get<double>(), latency["max_ms"].get<double>());
+    EXPECT_GT(status["source"]["texture_bytes"].get<int64_t>(), 0) << status.dump();
     const CtlResult shot = ctl(socket, "snapshot last");
     ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
     EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;
