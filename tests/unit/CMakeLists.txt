@@ -55,3 +55,5 @@ diminish_add_test(test_hal_kms_libcamera SOURCES hal/test_kms_libcamera.cpp LABE
 # daemon/command_table: the one list of commands, checked against docs/protocol.md.
 diminish_add_test(test_command_table SOURCES daemon/test_command_table.cpp LABELS unit)
 target_link_libraries(test_command_table PRIVATE diminish_protocol)
+diminish_add_test(test_request_fields SOURCES daemon/test_request_fields.cpp LABELS unit)
+target_link_libraries(test_request_fields PRIVATE nlohmann_json::nlohmann_json)
