@@ -13,6 +13,22 @@ set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# Sanitizer builds (docs/reliability.md): DIMINISH_SANITIZE=address,undefined or thread puts the
+# sanitizers into every target; DIMINISH_FUZZ (clang) adds libFuzzer's coverage to every target
+# and builds tests/fuzz. tools/sanitize.sh and tools/fuzz.sh configure their own build folders.
+set(DIMINISH_SANITIZE "" CACHE STRING "Sanitizers for every target (address,undefined or thread; empty: none)")
+option(DIMINISH_FUZZ "Build the libFuzzer targets (tests/fuzz); needs clang" OFF)
+if(DIMINISH_SANITIZE)
+  add_compile_options(-fsanitize=${DIMINISH_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${DIMINISH_SANITIZE})
+endif()
+if(DIMINISH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "DIMINISH_FUZZ needs clang (CMAKE_CXX_COMPILER=clang++-16; tools/fuzz.sh sets it)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 # Where the team's shared data lives (../shared beside the clone); tests that need it skip without it.
 set(DIMINISH_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "The team's shared/ folder")
 set(DIMINISH_VISP_IMAGES_DIR "/usr/share/visp-images-data/ViSP-images" CACHE PATH "Debian visp-images-data")
@@ -44,6 +60,19 @@ add_subdirectory(hal)
 add_subdirectory(tools)
 add_subdirectory(daemon)
 add_subdirectory(tests)
+if(DIMINISH_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
+# The ThreadSanitizer build: the programs tools/sanitize.sh thread runs get OpenCV's loops on the
+# calling thread (tests/sanitizers/opencv_serial.cpp says why).
+if(DIMINISH_SANITIZE MATCHES "thread")
+  add_library(diminish_opencv_serial OBJECT tests/sanitizers/opencv_serial.cpp)
+  target_include_directories(diminish_opencv_serial PRIVATE ${OpenCV_INCLUDE_DIRS})
+  foreach(program diminishd diminish diminish_occluded_sequence test_daemon_integration test_render_gpu
+                  test_diminish_pipeline)
+    target_sources(${program} PRIVATE $<TARGET_OBJECTS:diminish_opencv_serial>)
+  endforeach()
+endif()
 
 # cmake --install layout, systemd units, Debian package (docs/install.md).
 include(cmake/Install.cmake)

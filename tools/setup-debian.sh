@@ -17,6 +17,8 @@ LIBS=(
 )
 # Tests and the demo: GoogleTest, real camera sequences, COLMAP to read our exports back.
 TEST=(libgtest-dev libgmock-dev googletest visp-images-data colmap sqlite3)
+# The soak (tools/soak.sh) reads the daemon's status JSON with jq.
+TEST+=(jq)
 # Install checks (tests/install): systemd-analyze verify/security and systemd-socket-activate,
 # dpkg-shlibdeps and file for the CPack Debian package (tools/package.sh).
 TEST+=(systemd dpkg-dev file)
@@ -26,6 +28,10 @@ TEST+=(systemd dpkg-dev file)
 # v4l-utils, ffmpeg, libcamera-tools, gpiod and libdrm-tests are what guest scripts call.
 TEST+=(qemu-system-x86 busybox-static cpio kmod gcc-12 make bc libelf-dev xz-utils bzip2 v4l2loopback-source
   v4l-utils ffmpeg libcamera-tools gpiod libdrm-tests)
+
+# Reliability (docs/reliability.md): clang-16 with libFuzzer and the sanitizer runtimes for
+# tools/fuzz.sh and tools/sanitize.sh (GCC's sanitizers have no libFuzzer).
+TEST+=(clang-16 libfuzzer-16-dev libclang-rt-16-dev llvm-16)  # llvm-16: llvm-symbolizer for readable stacks
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi

@@ -112,7 +112,17 @@ TEST(DaemonProtocol, BadRequestsGetErrorsAndNeverHurtOtherClients) {
   }
   // Too many connections: the one over the limit is told so and closed; the others are served.
   {
-    std::this_thread::sleep_for(300ms);  // let the daemon see the closed ones
+    // Until the daemon has seen the closed ones: by its own count, not after a fixed sleep (a
+    // slow daemon, under ThreadSanitizer, took longer than the 300 ms this once waited).
+    for (int attempt = 0;; ++attempt) {
+      const json id = "count-" + std::to_string(attempt);
+      ASSERT_TRUE(bystander.sendRaw(json{{"id", id}, {"cmd", "status"}}.dump() + "\n"));
+      const auto counted = replyTo(bystander, id);
+      ASSERT_TRUE(counted.has_value());
+      if ((*counted)["data"]["clients"] == 2) break;  // bystander and bad
+      ASSERT_LT(attempt, 1200) << "the closed connections are still counted: " << counted->dump();
+      std::this_thread::sleep_for(50ms);
+    }
     std::vector<std::unique_ptr<RawClient>> extra;
     // bystander and bad are connected: 6 more reach the limit of 8.
     for (int i = 0; i < 6; ++i) {
