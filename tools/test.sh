@@ -1,15 +1,25 @@
 #!/usr/bin/env bash
 # README command (2): set up, build, and run every test. Exits non-zero when any test fails.
+#   1. build/ (the README's build): every CTest label but soak (`ctest -L soak` runs the 5-minute
+#      soak on its own; it joins CI once its checks have held over a 60-minute run, issue 17);
+#   2. tools/sanitize.sh address: the unit and integration suites and the fuzz smokes under
+#      AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/);
+#   3. tools/sanitize.sh thread: the threaded parts under ThreadSanitizer (build-tsan/).
+# Each step runs even when an earlier one failed, so that one run shows everything.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup-debian.sh
 bash tools/build.sh
-cd build
 status=0
-ctest --output-on-failure -j "$(nproc)" --timeout 600 || status=$?
+(
+  cd build
+  ctest --output-on-failure -j "$(nproc)" --timeout 600 -LE soak
+) || status=$?
 # The unit's sandbox score from install.layout (tests/install), shown even when every test passed.
-if [ -f install-test/security.txt ]; then
+if [ -f build/install-test/security.txt ]; then
   echo "systemd-analyze security --offline=yes diminishd.service (unsatisfied checks only):"
-  grep -E '✗|Overall exposure' install-test/security.txt || true
+  grep -E '✗|Overall exposure' build/install-test/security.txt || true
 fi
+bash tools/sanitize.sh address || status=$?
+bash tools/sanitize.sh thread || status=$?
 exit "$status"

@@ -11,7 +11,7 @@ function(diminish_add_fuzzer name)
   # The smoke: the checked-in corpus (and the regression inputs) replayed once, then 30 s of
   # fuzzing from it; any crash, leak or hang fails the test.
   add_test(NAME ${name}_smoke COMMAND bash ${PROJECT_SOURCE_DIR}/tools/fuzz.sh --smoke --bin ${CMAKE_BINARY_DIR}/fuzz
-                                      --seconds 30 --out ${CMAKE_BINARY_DIR}/fuzz-smoke ${name})
+                                      --seconds 30 --out ${CMAKE_BINARY_DIR}/fuzz-smoke/${name} ${name})
   set_tests_properties(${name}_smoke PROPERTIES LABELS fuzz TIMEOUT 300)
 endfunction()
 
