@@ -24,8 +24,11 @@ Option intOption(std::string key, std::string help, int min, int max, std::funct
   o.key = std::move(key);
   o.help = std::move(help) + " (" + std::to_string(min) + ".." + std::to_string(max) + ")";
   o.assign = [=](Settings& s, const toml::node& node) -> std::string {
+    // Asked only of an integer: toml++ converts a float to int64 with a plain cast, undefined for
+    // 8e92 (found by fuzz_config).
+    if (!node.is_integer()) return "must be an integer";
     const auto v = node.value<int64_t>();
-    if (!node.is_integer() || !v) return "must be an integer";
+    if (!v) return "must be an integer";
     if (*v < min || *v > max) return "must be in " + std::to_string(min) + ".." + std::to_string(max);
     field(s) = static_cast<int>(*v);
     return {};
@@ -172,8 +175,11 @@ Option intChoiceOption(std::string key, std::string help, std::vector<int> choic
   for (int c : choices) list += (list.empty() ? "" : ", ") + std::to_string(c);
   o.help = std::move(help) + " (" + list + ")";
   o.assign = [=](Settings& s, const toml::node& node) -> std::string {
+    // Asked only of an integer: toml++ converts a float to int64 with a plain cast, undefined for
+    // 8e92 (found by fuzz_config).
+    if (!node.is_integer()) return "must be an integer";
     const auto v = node.value<int64_t>();
-    if (!node.is_integer() || !v) return "must be an integer";
+    if (!v) return "must be an integer";
     if (std::find(choices.begin(), choices.end(), *v) == choices.end()) return "must be one of " + list;
     field(s) = static_cast<int>(*v);
     return {};

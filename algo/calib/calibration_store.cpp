@@ -8,6 +8,7 @@
 #include <cstring>
 #include <ctime>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -42,6 +43,31 @@ uint32_t fnv1a(const std::string& s) {
 
 [[noreturn]] void fail(const std::string& what, const std::string& problem) {
   throw CalibrationStoreError(what + ": " + problem);
+}
+
+// A JSON integer in [min, max]. nlohmann's get<int>() turns a float or a wider integer into an
+// int with a plain cast, which is undefined for 6.42e62 (found by fuzz_calibration_json).
+int64_t integerField(const json& object, const char* key, int64_t min, int64_t max, const std::string& what) {
+  const json& v = object.at(key);
+  bool integer = false;
+  int64_t n = 0;
+  if (v.is_number_unsigned()) {
+    integer = v.get<uint64_t>() <= uint64_t(std::numeric_limits<int64_t>::max());
+    n = int64_t(v.get<uint64_t>());
+  } else if (v.is_number_integer()) {
+    integer = true;
+    n = v.get<int64_t>();
+  }
+  if (!integer || n < min || n > max)
+    fail(what, "'" + std::string(key) + "' must be an integer in " + std::to_string(min) + ".." + std::to_string(max) +
+                   ", got " + v.dump());
+  return n;
+}
+int intField(const json& object, const char* key, const std::string& what) {
+  return int(integerField(object, key, std::numeric_limits<int>::min(), std::numeric_limits<int>::max(), what));
+}
+size_t countField(const json& object, const char* key, const std::string& what) {
+  return object.contains(key) ? size_t(integerField(object, key, 0, std::numeric_limits<int64_t>::max(), what)) : 0;
 }
 
 bool sameAspect(int w1, int h1, int w2, int h2) {
@@ -141,22 +167,22 @@ StoredCalibration calibrationFromJson(const std::string& text, const std::string
   StoredCalibration c;
   try {
     if (doc.value("format", std::string()) != kFormat) fail(what, "not a diminish calibration (no \"format\": \"diminish-calibration\")");
-    const int version = doc.at("version").get<int>();
+    const int version = intField(doc, "version", what);
     if (version > kVersion)
       fail(what, "written by a newer diminish (calibration format " + std::to_string(version) + ", this build reads " +
                      std::to_string(kVersion) + ")");
     c.id = doc.at("id").get<std::string>();
     c.camera_identity = doc.at("camera_identity").get<std::string>();
     const json& mode = doc.at("mode");
-    c.mode.width = mode.at("width").get<int>();
-    c.mode.height = mode.at("height").get<int>();
+    c.mode.width = intField(mode, "width", what);
+    c.mode.height = intField(mode, "height", what);
     if (!mode.at("crop").is_null()) {
       const json& crop = mode.at("crop");
-      c.mode.crop = cv::Rect(crop.at("x").get<int>(), crop.at("y").get<int>(), crop.at("width").get<int>(),
-                             crop.at("height").get<int>());
+      c.mode.crop = cv::Rect(intField(crop, "x", what), intField(crop, "y", what), intField(crop, "width", what),
+                             intField(crop, "height", what));
     }
     const json& k = doc.at("intrinsics");
-    c.intrinsics = CameraIntrinsics::pinhole(k.at("width").get<int>(), k.at("height").get<int>(), k.at("fx").get<double>(),
+    c.intrinsics = CameraIntrinsics::pinhole(intField(k, "width", what), intField(k, "height", what), k.at("fx").get<double>(),
                                              k.at("fy").get<double>(), k.at("cx").get<double>(), k.at("cy").get<double>());
     const auto distortion = k.at("distortion").get<std::vector<double>>();
     if (distortion.size() > 8) fail(what, "more than 8 distortion coefficients");
@@ -170,8 +196,8 @@ StoredCalibration calibrationFromJson(const std::string& text, const std::string
     if (!verdict) fail(what, "unknown verdict '" + q.at("verdict").get<std::string>() + "'");
     c.verdict = *verdict;
     c.reason = q.value("reason", std::string());
-    c.views = q.value("views", size_t(0));
-    c.points = q.value("points", size_t(0));
+    c.views = countField(q, "views", what);
+    c.points = countField(q, "points", what);
     c.coverage = q.value("coverage", 0.0);
     c.tilt_spread_deg = q.value("tilt_spread_deg", 0.0);
     if (q.contains("sigma_px")) {

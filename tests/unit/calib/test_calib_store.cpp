@@ -163,6 +163,18 @@ TEST_F(Store, BadFilesAreRefusedNamingTheFile) {
   std::string other_size = good;
   other_size.replace(other_size.find("\"width\": 640"), 12, "\"width\": 320");
   expectRefused(other_size, "but the mode is");
+  // Integers that are not: a float far outside int's range was cast (undefined; found by
+  // fuzz_calibration_json), a fraction and a wider integer were cut down silently.
+  for (const char* width : {"6.42e62", "640.5", "4294967936", "-1e300"}) {
+    std::string mistyped = good;
+    mistyped.replace(mistyped.find("\"width\": 640"), 12, std::string("\"width\": ") + width);
+    expectRefused(mistyped, "'width' must be an integer");
+  }
+  std::string negative_views = good;
+  const size_t views = negative_views.find("\"views\": ");
+  ASSERT_NE(views, std::string::npos);
+  negative_views.replace(views, 10, "\"views\": -");
+  expectRefused(negative_views, "'views' must be an integer");
 }
 
 TEST_F(Store, UnwritableStateDirectoryIsAClearError) {

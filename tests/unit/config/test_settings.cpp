@@ -67,6 +67,21 @@ TEST(Settings, ErrorsCarryFilePositions) {
   }
 }
 
+// A float where an integer belongs is refused before it is converted: toml++ casts it, which is
+// undefined for 8e92 (found by fuzz_config).
+TEST(Settings, AFloatForAnIntegerIsRefusedNotConverted) {
+  for (const char* value : {"8e92", "640.0", "-1e300"}) {
+    const auto path = writeTemp("diminish-settings-float.toml", std::string("[store]\nmax_image_width = ") + value + "\n");
+    try {
+      loadSettings(path);
+      ADD_FAILURE() << "accepted " << value;
+    } catch (const SettingsError& e) {
+      ASSERT_EQ(e.problems().size(), 1u) << e.what();
+      EXPECT_NE(e.problems()[0].find("must be an integer"), std::string::npos) << e.problems()[0];
+    }
+  }
+}
+
 TEST(Settings, SyntaxErrorAndBadOverride) {
   const auto path = writeTemp("diminish-settings-syntax.toml", "[store\nmax_image_width = 3\n");
   EXPECT_THROW(loadSettings(path), SettingsError);
