@@ -145,7 +145,10 @@ TEST(DaemonProtocol, BadRequestsGetErrorsAndNeverHurtOtherClients) {
   ASSERT_TRUE(status.has_value());
   EXPECT_TRUE((*status)["ok"].get<bool>());
   EXPECT_EQ((*status)["data"]["state"], "idle");
-  EXPECT_TRUE((*status)["data"]["source"]["open"].get<bool>());
+  // The replay opens on the engine's own thread, in its own time (later under ThreadSanitizer
+  // than the requests above take): wait for it rather than expect it by now.
+  EXPECT_TRUE(waitForStatus(socket, [](const json& s) { return s["source"]["open"] == true; }, std::chrono::seconds(60)))
+      << daemon.log();
   const CtlResult ctl_status = ctl(socket, "status");
   EXPECT_EQ(ctl_status.rc, 0) << ctl_status.output;
   // diminishctl reports a refusal with the daemon's text and a non-zero exit.
