@@ -1,7 +1,7 @@
 # The daemon's soak (label soak): tools/soak.sh runs diminishd on a looping replay of the ViSP cube
 # with a pasted box, drives it through diminishctl (captures, saves, ROI changes, diminish off/on,
 # clients coming and going) and samples RSS, fds, threads and latency every 10 s; the header of the
-# script says what it checks. soak_short is the 5-minute run (about 7 minutes with its setup);
+# script says what it checks. soak_short is the 5-minute run (5 min 20 s with its setup, measured);
 # `bash tools/soak.sh --minutes 60` is the long one. Skipped (77) only without visp-images-data.
 # RUN_SERIAL: the latency check compares the first and the last minute, and other tests sharing
 # the cores for part of the run would make them differ for reasons of their own.
