@@ -2,7 +2,7 @@
 # Runs the libFuzzer targets (tests/fuzz, docs/reliability.md) with AddressSanitizer and
 # UndefinedBehaviorSanitizer, and prints a table: executions, coverage, corpus, findings.
 #
-#   bash tools/fuzz.sh [--seconds S | --runs N] [--bin DIR] [--out DIR] [--smoke] [TARGET...]
+#   bash tools/fuzz.sh [--seconds S | --runs N] [--seed N] [--bin DIR] [--out DIR] [--smoke] [TARGET...]
 #
 # Without --bin it first builds the targets into build-fuzz/ (clang-16, DIMINISH_FUZZ=ON,
 # DIMINISH_SANITIZE=address,undefined). Each target first replays its regression inputs
@@ -10,7 +10,8 @@
 # (tests/fuzz/corpus/TARGET) into a working corpus under OUT (default out/fuzz), so the checked-in
 # corpus never grows by itself. A crash, leak, timeout or out-of-memory leaves its input in
 # OUT/artifacts/TARGET/ and makes the exit status 1. --smoke (CTest's fuzz label) is the same
-# with a short default time. No TARGET: every target.
+# with a short default time and a fixed seed (1), so that what CI finds it finds again on the
+# next run; without --smoke or --seed each run draws a new seed. No TARGET: every target.
 set -euo pipefail
 caller=$PWD
 cd "$(dirname "$0")/.."
@@ -20,21 +21,24 @@ runs=""
 bin=""
 out="$root/out/fuzz"
 smoke=0
+seed=""
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds="$2"; shift 2 ;;
     --runs) runs="$2"; shift 2 ;;
+    --seed) seed="$2"; shift 2 ;;
     --bin) bin="$2"; case "$bin" in /*) ;; *) bin="$caller/$bin" ;; esac; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --smoke) smoke=1; shift ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     -*) echo "fuzz.sh: unknown option $1" >&2; exit 2 ;;
     *) targets+=("$1"); shift ;;
   esac
 done
 case "$out" in /*) ;; *) out="$caller/$out" ;; esac  # the targets run from inside it
 if [ -z "$seconds" ] && [ -z "$runs" ]; then seconds=$([ "$smoke" = 1 ] && echo 30 || echo 300); fi
+if [ -z "$seed" ] && [ "$smoke" = 1 ]; then seed=1; fi
 all_targets=(fuzz_model_file fuzz_image_decode fuzz_config fuzz_calibration_json fuzz_datasets fuzz_pixel_conversion
   fuzz_control_protocol)
 [ ${#targets[@]} -gt 0 ] || targets=("${all_targets[@]}")
@@ -80,6 +84,7 @@ for t in "${targets[@]}"; do
   fi
   limit=(-max_total_time="${seconds:-0}")
   [ -n "$runs" ] && limit=(-runs="$runs")
+  [ -n "$seed" ] && limit+=(-seed="$seed")
   result="none"
   # libFuzzer writes new inputs into the first corpus folder only.
   if ! (cd "$out" && "$exe" "${limit[@]}" -timeout=25 -rss_limit_mb=4096 -print_final_stats=1 \

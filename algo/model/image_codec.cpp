@@ -146,8 +146,21 @@ Result<EncodedImageHeader> readEncodedImageHeader(const uint8_t* d, size_t size)
   return fail("not a PNG, JPEG or WebP image");
 }
 
+namespace {
+
+// imdecode asks each of OpenCV's decoders in turn whether the bytes are theirs. PNG and JPEG
+// claim their first bytes; WebP also parses its header and passes a malformed one on, and with
+// "DICM" at byte 128 the bytes reach gdcm, which exhausts memory or abort()s on a malformed
+// stream (found by fuzzing). No other decoder can claim bytes that start like these three.
+bool mayReachAnotherDecoder(const uint8_t* d, size_t size) {
+  const bool png_or_jpeg = size >= 3 && ((d[0] == 0x89 && d[1] == 'P' && d[2] == 'N') || (d[0] == 0xFF && d[1] == 0xD8 && d[2] == 0xFF));
+  return !png_or_jpeg && size >= 132 && std::memcmp(d + 128, "DICM", 4) == 0;
+}
+
+}  // namespace
+
 bool decodeImage(const uint8_t* data, size_t size, int channels, cv::Mat& out) {
-  if (size == 0 || (channels != 1 && channels != 3)) return false;
+  if (size == 0 || (channels != 1 && channels != 3) || mayReachAnotherDecoder(data, size)) return false;
   const cv::Mat bytes(1, int(size), CV_8U, const_cast<uint8_t*>(data));
   const int flags = (channels == 1 ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR) | cv::IMREAD_IGNORE_ORIENTATION;
   try {

@@ -51,7 +51,8 @@ struct EncodedImageHeader {
 Result<EncodedImageHeader> readEncodedImageHeader(const uint8_t* data, size_t size);
 
 // Decodes into `out` as CV_8UC1 (channels 1) or CV_8UC3 BGR (channels 3), reusing `out`'s
-// buffer when it has the right size. False when the bytes do not decode.
+// buffer when it has the right size. False when the bytes do not decode, and for bytes that
+// OpenCV would hand to a decoder other than PNG, JPEG or WebP (see decodeImage).
 bool decodeImage(const uint8_t* data, size_t size, int channels, cv::Mat& out);
 
 }  // namespace diminish

@@ -76,7 +76,7 @@ Result<std::vector<fs::path>> listImageFiles(const fs::path& dir) {
 bool hasReplayImageSignature(const uint8_t* b, size_t n) {
   auto starts = [&](std::string_view magic) { return n >= magic.size() && std::memcmp(b, magic.data(), magic.size()) == 0; };
   return starts("\x89PNG\r\n\x1a\n") || starts("\xff\xd8\xff") || starts("BM") || starts("II*\0") ||
-         starts("MM\0*") || (n >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6');
+         starts("MM\0*") || (n >= 3 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6' && std::isspace(b[2]));
 }
 
 Result<cv::Size> probeImageSize(const fs::path& image) {

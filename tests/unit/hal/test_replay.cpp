@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -327,6 +328,22 @@ TEST(Replay, AFileNoReplayFormatClaimsNeverReachesADecoder) {
   EXPECT_THAT(source->lastError(), HasSubstr("not a PNG, JPEG, PNM, BMP or TIFF image"));
   EXPECT_FALSE(diminish::hal::probeImageSize(tmp / "a2.png"));
   EXPECT_TRUE(diminish::hal::probeImageSize(tmp / "a1.png"));
+}
+
+// OpenCV's PNM decoder claims "P1".."P6" only when a space follows, and passes anything else on
+// to the decoders after it (gdcm among them), so the replay's check asks for the same.
+TEST(Replay, ThePnmSignatureIsTheOneOpenCvsDecoderClaims) {
+  using diminish::hal::hasReplayImageSignature;
+  auto claims = [](std::string bytes) {
+    bytes.resize(132, '\xf7');
+    std::memcpy(bytes.data() + 128, "DICM", 4);
+    return hasReplayImageSignature(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size());
+  };
+  EXPECT_TRUE(claims("P5\n640 480\n255\n"));
+  EXPECT_TRUE(claims("P6 2 2 255 "));
+  EXPECT_FALSE(claims("P5\xf7"));
+  EXPECT_FALSE(claims("P7\n"));
+  EXPECT_FALSE(claims("P"));
 }
 
 // A looping replay whose every frame is unreadable ends instead of spinning over them forever.

@@ -57,6 +57,56 @@ TEST(ImageCodec, GarbageAndTruncatedHeadersAreRefusedWithAReason) {
   EXPECT_FALSE(decodeImage(png.data(), png.size() / 2, 3, out));
 }
 
+// A small but valid DICOM image (explicit VR little endian, 2x2 grey) behind a 128-byte preamble
+// that starts like a WebP file: OpenCV's WebP decoder parses the header, refuses it and passes
+// the bytes on, and gdcm decodes them (or, malformed, exhausts memory or aborts: found by fuzzing).
+std::vector<uint8_t> dicomImageStartingAs(const std::string& start) {
+  std::string bytes = start;
+  bytes.resize(128, '\xf7');
+  bytes += "DICM";
+  auto element = [&](uint16_t group, uint16_t id, const char* vr, const std::string& value) {
+    const bool long_form = std::string(vr) == "OB";
+    bytes += {char(group & 0xff), char(group >> 8), char(id & 0xff), char(id >> 8), vr[0], vr[1]};
+    if (long_form) bytes += std::string(2, '\0');
+    const size_t n = value.size();
+    bytes += {char(n & 0xff), char(n >> 8)};
+    if (long_form) bytes += std::string(2, '\0');
+    bytes += value;
+  };
+  const std::string one("\x01\x00", 2), two("\x02\x00", 2), eight("\x08\x00", 2), seven("\x07\x00", 2);
+  element(0x0002, 0x0010, "UI", std::string("1.2.840.10008.1.2.1\0", 20));
+  element(0x0028, 0x0002, "US", one);
+  element(0x0028, 0x0004, "CS", "MONOCHROME2 ");
+  element(0x0028, 0x0010, "US", two);
+  element(0x0028, 0x0011, "US", two);
+  element(0x0028, 0x0100, "US", eight);
+  element(0x0028, 0x0101, "US", eight);
+  element(0x0028, 0x0102, "US", seven);
+  element(0x0028, 0x0103, "US", std::string(2, '\0'));
+  element(0x7fe0, 0x0010, "OB", "\x0a\x14\x1e\x28");
+  return {bytes.begin(), bytes.end()};
+}
+
+TEST(ImageCodec, BytesThatOpenCvWouldHandToGdcmAreRefused) {
+  const std::vector<uint8_t> disguised = dicomImageStartingAs(std::string("RIFF\x20\0\0\0WEBPVP8L", 16));
+  cv::Mat out;
+  EXPECT_FALSE(decodeImage(disguised.data(), disguised.size(), 1, out));
+  EXPECT_FALSE(decodeImage(disguised.data(), disguised.size(), 3, out));
+
+  // A JPEG claims its first bytes, so the same signature inside one (here a comment segment that
+  // puts "DICM" at byte 128) changes nothing: it decodes.
+  const cv::Mat pattern = test::patternImage(20, 10, 3, 1);
+  std::vector<uint8_t> jpeg = encodeImage(pattern, {ImageFormat::Jpeg, 90});
+  std::vector<uint8_t> comment = {0xFF, 0xFE, 0, 132};
+  comment.resize(4 + 122, ' ');
+  comment.insert(comment.end(), {'D', 'I', 'C', 'M'});
+  comment.resize(4 + 130, ' ');
+  jpeg.insert(jpeg.begin() + 2, comment.begin(), comment.end());
+  ASSERT_EQ(std::string(jpeg.begin() + 128, jpeg.begin() + 132), "DICM");
+  ASSERT_TRUE(decodeImage(jpeg.data(), jpeg.size(), 3, out));
+  EXPECT_EQ(out.size(), pattern.size());
+}
+
 TEST(ImageCodec, FormatNamesRoundTrip) {
   for (ImageFormat f : {ImageFormat::Png, ImageFormat::Jpeg, ImageFormat::Webp})
     EXPECT_EQ(imageFormatFromName(imageFormatName(f)), f);
