@@ -8,6 +8,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/model/image_codec.h"
+
 namespace diminish::hal {
 
 namespace {
@@ -181,6 +183,14 @@ Result<void> convertToMat(PixelFormat format, const uint8_t* data, size_t size, 
     // signature at byte 128 reached gdcm, which abort()s on a short stream: found by fuzzing).
     if (size < 4 || data[0] != 0xff || data[1] != 0xd8 || data[2] != 0xff) {
       return Failure{"MJPEG buffer of " + std::to_string(size) + " bytes holds no JPEG image"};
+    }
+    // The frame's own header says how much the decoder will allocate: a frame that declares a
+    // size other than the one negotiated is refused before it can ask for gigabytes.
+    const Result<EncodedImageHeader> header = readEncodedImageHeader(data, size);
+    if (!header) return Failure{"MJPEG frame: " + header.error()};
+    if (header->width != width || header->height != height) {
+      return Failure{"MJPEG frame declares " + std::to_string(header->width) + "x" + std::to_string(header->height) +
+                     ", not the negotiated " + std::to_string(width) + "x" + std::to_string(height)};
     }
     try {
       // imdecode wants a Mat; the wrapper owns nothing.

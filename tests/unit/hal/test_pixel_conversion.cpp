@@ -124,7 +124,30 @@ TEST(PixelConversion, DecodesMjpeg) {
   r = convertToMat(PixelFormat::MJPEG, junk.data(), junk.size(), image.cols, image.rows, 0, back);
   EXPECT_FALSE(r);
   EXPECT_NE(r.error().find("no JPEG"), std::string::npos) << r.error();
-  EXPECT_FALSE(convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols + 2, image.rows, 0, back));
+  r = convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), image.cols + 2, image.rows, 0, back);
+  EXPECT_FALSE(r);
+  EXPECT_NE(r.error().find("not the negotiated"), std::string::npos) << r.error();
+}
+
+// A frame whose header declares a huge size (30000x30000: 2.7 GB to decode into, inside OpenCV's
+// own limit of 2^30 pixels) is refused from its header, naming that size, before the decoder
+// allocates anything.
+TEST(PixelConversion, AnMjpegFrameDeclaringAnotherSizeIsRefusedFromItsHeader) {
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", cv::Mat(8, 16, CV_8UC3, cv::Scalar(40, 90, 200)), jpeg));
+  // The start-of-frame segment: FF C0, length, precision, then height and width (big-endian).
+  size_t sof = 2;
+  while (sof + 4 < jpeg.size() && !(jpeg[sof] == 0xff && jpeg[sof + 1] == 0xc0)) sof += 2 + (jpeg[sof + 2] << 8 | jpeg[sof + 3]);
+  ASSERT_LT(sof + 9, jpeg.size());
+  for (size_t at : {sof + 5, sof + 7}) {
+    jpeg[at] = 30000 >> 8;
+    jpeg[at + 1] = 30000 & 0xff;
+  }
+  cv::Mat out;
+  const Result<void> r = convertToMat(PixelFormat::MJPEG, jpeg.data(), jpeg.size(), 16, 8, 0, out);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().find("declares 30000x30000"), std::string::npos) << r.error();
+  EXPECT_TRUE(out.empty());
 }
 
 TEST(PixelConversion, RefusesBadBuffers) {
