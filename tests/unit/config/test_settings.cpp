@@ -4,14 +4,29 @@
 #include <fstream>
 #include <sstream>
 
+#include <unistd.h>
+
 #include "config/settings.h"
 
 using namespace diminish;
 
 namespace {
 
+// Files in a directory of this process's own (TMP/diminish-settings-PID), removed when it exits:
+// two runs of the suite at once must not read each other's half-written files.
+struct ScratchDirectory {
+  const std::filesystem::path path =
+      std::filesystem::temp_directory_path() / ("diminish-settings-" + std::to_string(getpid()));
+  ScratchDirectory() { std::filesystem::create_directories(path); }
+  ~ScratchDirectory() {
+    std::error_code ec;
+    std::filesystem::remove_all(path, ec);
+  }
+};
+
 std::string writeTemp(const std::string& name, const std::string& text) {
-  const auto path = std::filesystem::temp_directory_path() / name;
+  static const ScratchDirectory scratch;
+  const auto path = scratch.path / name;
   std::ofstream(path) << text;
   return path.string();
 }
