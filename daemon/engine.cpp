@@ -273,6 +273,9 @@ void Engine::setMode(EngineMode mode) {
   onRender([this, mode](RenderState& s) {
     if (s.pipeline && (mode == EngineMode::Diminish) != (s.mode == EngineMode::Diminish))
       s.pipeline->setEnabled(mode == EngineMode::Diminish);
+    // The daemon forgets the pipeline's state when it leaves diminishing: the first frame after
+    // coming back reports it again, even when it is the state it had before.
+    if (mode == EngineMode::Diminish && s.mode != EngineMode::Diminish) s.reported_state.reset();
     s.mode = mode;
     // A step replay reads its next frame only once the mode that takes it is in force here, so
     // its first frame is never shown in passthrough: the same recipe builds the same model.

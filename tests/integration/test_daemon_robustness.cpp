@@ -328,5 +328,30 @@ TEST(DaemonRecipe, WaitWaitsForTheDaemonToComeUp) {
       << timed_out;
 }
 
+// Found by the soak: after `diminish off` and `on`, status said "starting" for as long as the
+// pipeline stayed in the state it had before (tracking), because only changes were reported and the
+// daemon forgets the state when it leaves diminishing. The state is reported again on coming back.
+TEST(DaemonStatus, TheTrackingStateIsReportedAgainAfterDiminishOffAndOn) {
+  if (!fs::is_directory(kCube)) GTEST_SKIP() << "no " << kCube;
+  TempDir dir;
+  makeCubeModel(dir);
+  const std::string socket = dir.path() + "/ctl.sock";
+  std::vector<std::string> settings = settingsFor(dir, kCube);
+  settings.push_back("daemon.replay_loop=true");
+  settings.push_back("daemon.replay_range=\"0:30\"");  // the frames the model was made from: tracking holds
+  DaemonProcess daemon(settings, dir.path() + "/daemon.log");
+  ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["source"]["open"] == true; }, 60s)) << daemon.log();
+  ASSERT_EQ(ctl(socket, "model load cube").rc, 0) << daemon.log();
+  ASSERT_EQ(ctl(socket, "roi set --base 0,0,1 --radius 0.05 --height 0.1").rc, 0);
+  auto tracking = [](const json& s) { return s["state"] == "diminishing" && s["diminish"]["pipeline_state"] == "tracking"; };
+  json status;
+  for (int round = 0; round < 2; ++round) {
+    ASSERT_EQ(ctl(socket, "diminish on").rc, 0);
+    ASSERT_TRUE(waitForStatus(socket, tracking, 120s, &status)) << "round " << round << ": " << status.dump() << "\n" << daemon.log();
+    ASSERT_EQ(ctl(socket, "diminish off").rc, 0);
+  }
+  EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
+}
+
 }  // namespace
 }  // namespace diminish::test
