@@ -48,6 +48,7 @@
 #   alive       the daemon process is there and answers status at the end, every sample was
 #               answered, and no command of the driver lost its connection (diminishctl exit 3)
 #   no-stall    frames_processed grew between every two consecutive samples taken while diminishing
+#   diminishes  frames_diminished grew over the last minute (the output is still diminished)
 #   exit        SIGTERM ends it with exit status 0 within 60 s
 # Exit 0 when every check passes, 1 otherwise (the failed checks are named on stderr), 77 when
 # the ViSP data is missing (a skip for CTest), 2 on bad usage or missing programs.
@@ -603,6 +604,15 @@ stall_text="$intervals intervals while diminishing, $stalls without a new frame"
 [ "$stalls" -eq 0 ] || stall_text="$stall_text (ending at soak_s $stall_at)"
 check no-stall "$stall_text" "frames_processed grows every interval" "$([ "$intervals" -gt 0 ] && [ "$stalls" -eq 0 ] && echo 1 || echo 0)"
 
+# diminishes: the output is still diminished at the end, not only passed through.
+read -r dim_first dim_last < <(values frames_diminished $((TOTAL_S - 60)) $((TOTAL_S + 3600)) |
+  awk 'NR == 1 { f = $1 } { l = $1 } END { print f, l }')
+if [ -n "$dim_first" ] && [ -n "$dim_last" ]; then
+  check diminishes "frames diminished in the last minute: $((dim_last - dim_first))" "more than 0" "$([ "$dim_last" -gt "$dim_first" ] && echo 1 || echo 0)"
+else
+  check diminishes "no samples in the last minute" "more than 0" 0
+fi
+
 # exit
 if [ -n "$EXIT_RC" ]; then
   check exit "exit status $EXIT_RC after ${EXIT_S} s" "0 within 60 s" "$([ "$EXIT_RC" = 0 ] && echo 1 || echo 0)"
@@ -620,6 +630,10 @@ tex_last=$(values texture_bytes $((TOTAL_S - 60)) $((TOTAL_S + 3600)) | median)
 rss_min=$(rows rss_kib | sort -g | head -n 1)
 rss_max=$(rows rss_kib | sort -g | tail -n 1)
 frames_end=$(awk -F, 'NR > 1 && $8 != "" { f = $8; d = $9 } END { print f, d }' "$SAMPLES")
+# The pipeline's state in the samples taken while diminishing after the warm-up: "tracking 340,
+# relocalizing 12" (what status's diminish.pipeline_state said).
+pipeline_states=$(awk -F, -v warm="$WARM_S" 'NR > 1 && $2 != "" && $2 + 0 >= warm && $7 == "diminishing" && $16 != "" { n[$16]++ }
+  END { for (s in n) printf "%s%s %d", (out++ ? ", " : ""), s, n[s] }' "$SAMPLES")
 WALL_S=$((($(now_us) - START_US) / 1000000))
 {
   echo "# diminishd soak: $MINUTES min (warm-up $WARMUP min), $(date -u +%Y-%m-%dT%H:%MZ)"
@@ -640,6 +654,7 @@ WALL_S=$((($(now_us) - START_US) / 1000000))
   echo "| latency p50, first / last minute median | $(fmt "$p50_first") / $(fmt "$p50_last") ms |"
   echo "| texture cache, first / last minute median | $(fmt "$(awk -v x="${tex_first:-0}" 'BEGIN { print x / 1048576 }')") / $(fmt "$(awk -v x="${tex_last:-0}" 'BEGIN { print x / 1048576 }')") MiB |"
   echo "| frames processed / dropped at the end | ${frames_end% *} / ${frames_end#* } |"
+  echo "| pipeline state while diminishing, samples after the warm-up | ${pipeline_states:--} |"
   echo "| captures (failed) | ${COUNT[capture]:-0} (${COUNT[capture-failed]:-0}) |"
   echo "| ROI changes: place, adjust, set (refused) | ${COUNT[roi-place]:-0}, ${COUNT[roi-adjust]:-0}, ${COUNT[roi-set]:-0} ($((${COUNT[roi-place-failed]:-0} + ${COUNT[roi-adjust-failed]:-0} + ${COUNT[roi-set-failed]:-0}))) |"
   echo "| diminish off/on toggles, snapshots | ${COUNT[diminish-off]:-0}, ${COUNT[snapshot]:-0} |"
