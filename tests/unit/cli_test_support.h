@@ -4,11 +4,11 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <set>
 #include <string>
 
 #include <sys/wait.h>
-#include <unistd.h>
+
+#include "tests/unit/scratch_files.h"
 
 namespace diminish::test {
 
@@ -28,27 +28,6 @@ inline Ran run(const std::string& args) {
   const int status = pclose(pipe);
   r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
-}
-
-// The scratch directories this test process made, removed when it exits (CTest runs each test in
-// a process of its own), so that runs leave nothing behind in TMP.
-struct ScratchDirectories {
-  std::set<std::filesystem::path> made;
-  ~ScratchDirectories() {
-    for (const auto& dir : made) {
-      std::error_code ec;
-      std::filesystem::remove_all(dir, ec);
-    }
-  }
-};
-
-// TMP/PREFIX-PID/NAME, the directory made: one scratch directory per test process.
-inline std::filesystem::path scratchFile(const std::string& prefix, const std::string& name) {
-  static ScratchDirectories directories;
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() / (prefix + "-" + std::to_string(getpid()));
-  std::filesystem::create_directories(dir);
-  directories.made.insert(dir);
-  return dir / name;
 }
 
 }  // namespace diminish::test

@@ -4,29 +4,16 @@
 #include <fstream>
 #include <sstream>
 
-#include <unistd.h>
-
 #include "config/settings.h"
+#include "tests/unit/scratch_files.h"
 
 using namespace diminish;
 
 namespace {
 
-// Files in a directory of this process's own (TMP/diminish-settings-PID), removed when it exits:
-// two runs of the suite at once must not read each other's half-written files.
-struct ScratchDirectory {
-  const std::filesystem::path path =
-      std::filesystem::temp_directory_path() / ("diminish-settings-" + std::to_string(getpid()));
-  ScratchDirectory() { std::filesystem::create_directories(path); }
-  ~ScratchDirectory() {
-    std::error_code ec;
-    std::filesystem::remove_all(path, ec);
-  }
-};
-
 std::string writeTemp(const std::string& name, const std::string& text) {
-  static const ScratchDirectory scratch;
-  const auto path = scratch.path / name;
+  // Two runs of the suite at once must not read each other's half-written files.
+  const auto path = test::scratchFile("diminish-settings", name);
   std::ofstream(path) << text;
   return path.string();
 }
