@@ -2,6 +2,7 @@
 
 #include <iostream>
 
+#include "algo/core/allocator_tuning.h"
 #include "daemon/protocol_json.h"
 #include "daemon/systemd_notify.h"
 #include "generated/build_config.h"
@@ -47,7 +48,10 @@ const char* toString(Condition condition) {
 
 void logLine(const std::string& line) { std::cerr << "diminishd: " << line << "\n"; }
 
-Daemon::Daemon(Settings settings) : settings_(std::move(settings)), state_dir_(settings_.store.state_dir) {}
+Daemon::Daemon(Settings settings)
+    : settings_(std::move(settings)),
+      state_dir_(settings_.store.state_dir),
+      worker_([] { returnFreedHeapToSystem(); }) {}
 
 Daemon::~Daemon() {
   if (engine_) engine_->stop();

@@ -1,6 +1,9 @@
 // One background thread for slow work that must never sit on the frame path or block the event
 // loop: saving, loading and deleting models, building a model at the end of a capture, writing
 // snapshots. Jobs run in order; results go back to the loop through EventLoop::post.
+// When the last waiting job is done the worker runs its idle hook once, on its own thread: the
+// daemon gives the heap's free pages back there (returnFreedHeapToSystem), after the work that
+// leaves big transient peaks and away from the frame path.
 #pragma once
 
 #include <condition_variable>
@@ -13,7 +16,8 @@ namespace diminish::daemon {
 
 class Worker {
  public:
-  Worker() : thread_([this] { loop(); }) {}
+  explicit Worker(std::function<void()> when_idle = {})
+      : when_idle_(std::move(when_idle)), thread_([this] { loop(); }) {}
   ~Worker() { stop(); }
   Worker(const Worker&) = delete;
   Worker& operator=(const Worker&) = delete;
@@ -53,6 +57,11 @@ class Worker {
       lock.unlock();
       job();
       lock.lock();
+      if (jobs_.empty() && when_idle_) {
+        lock.unlock();  // the hook may take a while; submit() must not wait for it
+        when_idle_();
+        lock.lock();
+      }
       running_ = false;
     }
   }
@@ -61,6 +70,7 @@ class Worker {
   std::condition_variable wake_;
   std::deque<std::function<void()>> jobs_;
   bool quit_ = false, running_ = false;
+  std::function<void()> when_idle_;  // declared before thread_: set before the loop starts
   std::thread thread_;
 };
 

@@ -16,4 +16,9 @@ bool keepLargeAllocationsInHeap() {
   return mmap_ok && trim_ok;
 }
 
+bool returnFreedHeapToSystem() {
+  // 0: keep no padding at the top; glibc also releases whole free pages inside every arena.
+  return malloc_trim(0) == 1;
+}
+
 }  // namespace diminish

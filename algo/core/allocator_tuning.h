@@ -13,4 +13,13 @@ namespace diminish {
 // Returns false if glibc refused a setting (the program runs on, only slower).
 bool keepLargeAllocationsInHeap();
 
+// Hands the heap's free pages back to the system (malloc_trim): for a long-running program after
+// one-off work (building, saving or loading a model, writing a snapshot), never on the frame path.
+// Why: with freed blocks kept, each such job leaves its peak in the heap, and how the threads'
+// arenas fragment differs from job to job; in the 60-minute soak one capture raised the daemon's
+// RSS by 9 MiB for good (docs/reliability.md). After a trim only the live memory stays resident;
+// the next relocalization faults its pyramid in once and then reuses it as before.
+// Returns true if some memory was returned.
+bool returnFreedHeapToSystem();
+
 }  // namespace diminish

@@ -56,4 +56,6 @@ diminish_add_test(test_hal_kms_libcamera SOURCES hal/test_kms_libcamera.cpp LABE
 diminish_add_test(test_command_table SOURCES daemon/test_command_table.cpp LABELS unit)
 target_link_libraries(test_command_table PRIVATE diminish_protocol)
 diminish_add_test(test_request_fields SOURCES daemon/test_request_fields.cpp LABELS unit)
+# daemon/worker.h: job order and the idle hook that returns the heap's free pages (docs/reliability.md).
+diminish_add_test(test_worker SOURCES daemon/test_worker.cpp LABELS unit)
 target_link_libraries(test_request_fields PRIVATE nlohmann_json::nlohmann_json)

@@ -3,6 +3,8 @@
 // for blocks over 128 KiB), and freeing it does not hand the pages back.
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <unistd.h>
 
 #include <gtest/gtest.h>
 #include <malloc.h>
@@ -38,4 +40,33 @@ TEST(AllocatorTuning, LargeBlocksComeFromTheHeapAndStayThere) {
   // Freed into the heap and kept: the main arena did not shrink back below the block.
   EXPECT_GE(after.arena, kBlock) << "the heap was trimmed";
   EXPECT_GE(after.fordblks, kBlock);
+}
+
+namespace {
+// Resident pages of this process, from /proc/self/statm (its second field).
+size_t residentBytes() {
+  std::ifstream statm("/proc/self/statm");
+  size_t size_pages = 0, resident_pages = 0;
+  statm >> size_pages >> resident_pages;
+  return resident_pages * static_cast<size_t>(sysconf(_SC_PAGESIZE));
+}
+}  // namespace
+
+// returnFreedHeapToSystem(): a block freed into the heap stays resident (the setting above) until
+// the trim, which hands its pages back; what the daemon's worker does after a save or a load.
+TEST(AllocatorTuning, TheTrimHandsFreedHeapPagesBack) {
+#ifdef DIMINISH_SANITIZER_MALLOC
+  GTEST_SKIP() << "a sanitizer's allocator replaces glibc's heap (no malloc_trim)";
+#endif
+  ASSERT_TRUE(keepLargeAllocationsInHeap());
+  constexpr size_t kBlock = 24u << 20;  // under the 32 MiB mmap threshold: from the heap
+  char* volatile block = static_cast<char*>(std::malloc(kBlock));
+  ASSERT_NE(block, nullptr);
+  std::memset(block, 1, kBlock);  // touched: resident
+  std::free(block);
+  const size_t kept = residentBytes();
+  returnFreedHeapToSystem();
+  const size_t trimmed = residentBytes();
+  ASSERT_GT(kept, trimmed);
+  EXPECT_GE(kept - trimmed, kBlock / 2) << "the freed block's pages are still resident after the trim";
 }
