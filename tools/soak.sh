@@ -23,12 +23,20 @@
 # fills the disk and the output's cost is the same in the last minute as in the first) and
 # drives it through diminishctl only:
 #   setup   capture on frames 0-55 (`replay 0:56`, `capture start`, `capture stop` before the
-#           replay wraps), `model save`, `replay 56:102`, `diminish on`, `roi place` on the box;
+#           replay wraps), `model save soak-ref`, `replay 56:102`, `diminish on`, `roi place` on
+#           the box;
 #   loop    every 5 s a few short clients (status, status --json, model list, version); a
 #           `diminishctl subscribe` client started, killed after about 20 s, started again; ROI
 #           changes (roi place, roi adjust, roi set) every 30 s; diminish off/on with a snapshot
-#           every 60 s; every 2 minutes a new capture saved under a new name, the oldest saved
-#           model deleted so that two stay (a run shorter than 15 minutes scales these down:
+#           every 60 s; every 2 minutes a new capture saved under a new name, then `model load
+#           soak-ref` (the setup's model) before diminishing again, and the oldest saved capture
+#           deleted so that two stay besides soak-ref. Why diminish with soak-ref and not with the
+#           new capture: a live replay's capture keeps 6 to 12 keyframes depending on which frames
+#           it got, and the model in use (its images, features, index and textures: about 3 MB a
+#           keyframe) is live memory, so RSS compared across two different models measures the
+#           models, not a leak (a 60-minute run did: 303 -> 317 MiB with a 6- then a 12-keyframe
+#           model). Each capture is still built, saved, loaded and deleted; only the model
+#           diminished with is the same one in the first and the last minute. (A run shorter than 15 minutes scales these down:
 #           ROI every 20 s, toggles every 40 s, two captures in the warm-up and one in the middle of
 #           the judged part). The first two captures after the setup always fall in the warm-up.
 # A sampler reads the daemon every 10 s: VmRSS and Threads from /proc/PID/status, the number of
@@ -320,9 +328,10 @@ place_roi() {
 }
 
 # A capture on frames 0-55 of the live replay, stopped before the replay wraps back to frame 0;
-# saved as $1. Returns non-zero when the capture built no model.
+# saved as $1; then, when $2 names a saved model, that one is loaded to diminish with. Returns
+# non-zero when the capture built no model.
 capture_model() {
-  local name=$1 r0 r deadline ok=0
+  local name=$1 diminish_with=${2:-} r0 r deadline ok=0
   subscriber_stop
   ctl_logged replay replay 0:56
   status_get .source.frames_read
@@ -349,6 +358,7 @@ capture_model() {
     if [ "$rc" = 0 ]; then ok=1; else COUNT[capture-failed]=$((${COUNT[capture-failed]:-0} + 1)); fi
   fi
   if [ "$ok" = 1 ]; then ctl_logged model-save model save "$name"; fi
+  if [ -n "$diminish_with" ]; then ctl_logged model-load model load "$diminish_with"; fi
   ctl_logged replay replay 56:102
   ctl_logged diminish-on diminish on
   wait_tracking 30 || event tracking-wait 1 "" "not tracking 30 s after diminish on"
@@ -432,8 +442,7 @@ SAMPLER_PID=$!
 "$CTL" --socket "$SOCK" wait idle --timeout 60 >/dev/null 2>&1 || setup_failed "the daemon did not come up"
 
 MODEL_INDEX=0
-capture_model "soak-$MODEL_INDEX" || setup_failed "the first capture built no model"
-save_rotation "soak-$MODEL_INDEX"
+capture_model soak-ref || setup_failed "the first capture built no model"
 status_get .state
 [ "$STATUS_VALUE" = diminishing ] || setup_failed "not diminishing after the setup (state: ${STATUS_VALUE:-no answer})"
 T0_US=$(now_us)
@@ -448,7 +457,7 @@ while :; do
   [ "$s" -ge "$TOTAL_S" ] && break
   if [ "$next_capture" -lt ${#CAPTURE_AT[@]} ] && [ "$s" -ge "${CAPTURE_AT[$next_capture]}" ]; then
     MODEL_INDEX=$((MODEL_INDEX + 1))
-    if capture_model "soak-$MODEL_INDEX"; then save_rotation "soak-$MODEL_INDEX"; fi
+    if capture_model "soak-$MODEL_INDEX" soak-ref; then save_rotation "soak-$MODEL_INDEX"; fi
     next_capture=$((next_capture + 1))
   elif [ "$s" -ge "$next_toggle" ]; then
     toggle_diminish
@@ -656,6 +665,7 @@ WALL_S=$((($(now_us) - START_US) / 1000000))
   echo "| frames processed / dropped at the end | ${frames_end% *} / ${frames_end#* } |"
   echo "| pipeline state while diminishing, samples after the warm-up | ${pipeline_states:--} |"
   echo "| captures (failed) | ${COUNT[capture]:-0} (${COUNT[capture-failed]:-0}) |"
+  echo "| models saved, loaded, deleted (failed) | ${COUNT[model-save]:-0}, ${COUNT[model-load]:-0}, ${COUNT[model-delete]:-0} ($((${COUNT[model-save-failed]:-0} + ${COUNT[model-load-failed]:-0} + ${COUNT[model-delete-failed]:-0}))) |"
   echo "| ROI changes: place, adjust, set (refused) | ${COUNT[roi-place]:-0}, ${COUNT[roi-adjust]:-0}, ${COUNT[roi-set]:-0} ($((${COUNT[roi-place-failed]:-0} + ${COUNT[roi-adjust-failed]:-0} + ${COUNT[roi-set-failed]:-0}))) |"
   echo "| diminish off/on toggles, snapshots | ${COUNT[diminish-off]:-0}, ${COUNT[snapshot]:-0} |"
   echo "| short clients, subscribe clients | ${COUNT[clients]:-0}, ${COUNT[subscribe]:-0} |"
