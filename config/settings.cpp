@@ -415,6 +415,17 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> int& { return s.daemon.roi_radius_px; }),
       intOption("daemon.roi_height_px", "ROI placed by a button or without a size: height at its depth, in pixels", 2, 4096,
                 [](Settings& s) -> int& { return s.daemon.roi_height_px; }),
+      // [web]: the setup page (docs/web.md).
+      flagOption("web.enabled", "Serve the setup page (live preview, ROI placement, capture and diminish from a browser)",
+                [](Settings& s) -> bool& { return s.web.enabled; }),
+      textOption("web.listen", "Address of the setup page, HOST:PORT (an IPv4 address or localhost; port 0: any free one); an address other than loopback needs web.token_file",
+                [](Settings& s) -> std::string& { return s.web.listen; }),
+      textOption("web.token_file", "File holding the page's credential (its first line; mode 0600); empty: none, and the page listens on loopback only",
+                [](Settings& s) -> std::string& { return s.web.token_file; }),
+      intOption("web.preview_fps", "Preview frames a second at most (encoded off the frame path, only while someone watches)", 1, 60,
+                [](Settings& s) -> int& { return s.web.preview_fps; }),
+      intOption("web.max_connections", "HTTP connections at once; more are refused", 2, 256,
+                [](Settings& s) -> int& { return s.web.max_connections; }),
   };
   return all;
 }

@@ -117,6 +117,15 @@ struct DaemonConfig {
   int roi_radius_px = 40, roi_height_px = 80;  // an ROI placed by button or `roi place` without a size
 };
 
+// [web]: the setup page (docs/web.md).
+struct WebConfig {
+  bool enabled = true;
+  std::string listen = "127.0.0.1:8080";  // HOST:PORT; a non-loopback address needs token_file
+  std::string token_file;                  // the credential (first line), a file of mode 0600; empty: none
+  int preview_fps = 15;                    // preview frames a second, at most
+  int max_connections = 16;
+};
+
 struct Settings {
   StoreSettings store;
   CaptureOptions capture;  // [capture]: pre-observation thresholds (docs/capture.md)
@@ -124,6 +133,7 @@ struct Settings {
   RenderConfig render;
   DiminishConfig diminish;
   DaemonConfig daemon;
+  WebConfig web;
 };
 
 // Every problem found, each as "file:line:column: message".

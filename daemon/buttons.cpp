@@ -99,6 +99,16 @@ ButtonAction Daemon::pressButton(const std::string& button, bool long_press) {
 void Daemon::tick() {
   last_tick_ = std::chrono::steady_clock::now();
   ++ticks_;
+  // The frame rate over the last two seconds or so (status, /metrics).
+  if (engine_) {
+    const double since = std::chrono::duration<double>(last_tick_ - rate_since_).count();
+    if (rate_since_ == std::chrono::steady_clock::time_point{} || since >= 2.0) {
+      const uint64_t frames = engine_->framesProcessed();
+      if (rate_since_ != std::chrono::steady_clock::time_point{}) frame_rate_ = double(frames - rate_frames_) / since;
+      rate_since_ = last_tick_;
+      rate_frames_ = frames;
+    }
+  }
   if (pending_long_ && last_tick_ - pending_long_->at >= std::chrono::milliseconds(400)) runPendingLongPress();
   // The LED: steady while capturing, blinking while diminishing, off otherwise.
   bool led = mode_ == Mode::Capturing || mode_ == Mode::Building || (mode_ == Mode::Diminishing && ticks_ % 2 == 0);

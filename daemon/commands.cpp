@@ -44,9 +44,13 @@ void writeImage(const fs::path& path, const cv::Mat& image) {
 // ---- requests ----
 
 void Daemon::handleRequest(uint64_t client, const Peer& peer, const json& id, const json& request) {
-  const std::string cmd = request["cmd"].get<std::string>();
   Reply reply{[this, client, id](json data) { server_->replyOk(client, id, std::move(data)); },
               [this, client, id](const std::string& error) { server_->replyError(client, id, error); }};
+  runCommand(peer, request, reply, client);
+}
+
+void Daemon::runCommand(const Peer& peer, const json& request, Reply reply, uint64_t client) {
+  const std::string cmd = request["cmd"].get<std::string>();
   const CommandSpec* spec = findCommand(cmd);
   if (!spec) return reply.error("unknown command '" + cmd + "'");
   if (spec->changes_state && !peer.may_change_state) {

@@ -1,6 +1,8 @@
 #include "daemon/daemon.h"
 
+#include <deque>
 #include <iostream>
+#include <mutex>
 
 #include "algo/core/allocator_tuning.h"
 #include "daemon/protocol_json.h"
@@ -46,7 +48,23 @@ const char* toString(Condition condition) {
   return "?";
 }
 
-void logLine(const std::string& line) { std::cerr << "diminishd: " << line << "\n"; }
+namespace {
+std::mutex log_mutex;
+std::deque<std::string> log_ring;  // the last lines, for the setup page
+constexpr size_t kLogRingLines = 200;
+}  // namespace
+
+void logLine(const std::string& line) {
+  std::cerr << "diminishd: " << line << "\n";
+  std::lock_guard lock(log_mutex);
+  log_ring.push_back(line);
+  if (log_ring.size() > kLogRingLines) log_ring.pop_front();
+}
+
+std::vector<std::string> recentLogLines() {
+  std::lock_guard lock(log_mutex);
+  return {log_ring.begin(), log_ring.end()};
+}
 
 Daemon::Daemon(Settings settings)
     : settings_(std::move(settings)),
@@ -95,6 +113,7 @@ void Daemon::setDegraded(Condition condition, bool active, const std::string& re
 // kept in degraded_ and reported by status later; there is nobody to send an event to yet.
 void Daemon::event(json e) {
   if (server_) server_->broadcast(e);
+  if (web_) web_->broadcast(e);
 }
 
 void Daemon::publishStatus() {
@@ -132,6 +151,10 @@ json Daemon::status() const {
                  {"frames_processed", engine_->framesProcessed()},
                  {"frames_dropped", engine_->framesDropped()},
                  {"frames_skipped", engine_->framesSkipped()},
+                 {"frames_diminished", engine_->framesDiminished()},
+                 {"frames_lost", engine_->framesLost()},
+                 {"relocalizations", engine_->relocalizations()},
+                 {"frame_rate", frame_rate_},
                  {"last_frame_ms", engine_->lastFrameMs()}};
   const Engine::LatencySummary latency = engine_->latency();
   source["latency"] = {{"frames", latency.frames}, {"p50_ms", latency.p50_ms}, {"p99_ms", latency.p99_ms},
@@ -147,6 +170,7 @@ json Daemon::status() const {
             {"gpu", {{"available", gpu_available_}, {"description", gpu_description_}}},
             {"output", engine_->outputDescription()},
             {"clients", server_->clientCount()},
+            {"web", webStatus()},
             {"busy", worker_.busy()},
             {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count()},
             {"version", DIMINISH_VERSION}};

@@ -1,7 +1,8 @@
 // diminishd: the state machine and the commands, on the event loop (docs/daemon.md). One class,
 // in files by concern: daemon.cpp (states, degraded conditions, status, engine reports),
-// commands.cpp (the command table's handlers), calibration.cpp, buttons.cpp (buttons, LED) and
-// wiring.cpp (run(): the socket, the engine, the timers).
+// commands.cpp (the command table's handlers), calibration.cpp, buttons.cpp (buttons, LED),
+// web.cpp (the setup page's server and its hooks) and wiring.cpp (run(): the socket, the engine,
+// the timers).
 //
 //   idle --capture start--> capturing --capture stop / end of a step replay--> building --> ready
 //   ready --diminish on--> diminishing --diminish off--> ready;  capturing --capture cancel--> idle|ready
@@ -29,7 +30,9 @@
 #include "daemon/control_server.h"
 #include "daemon/engine.h"
 #include "daemon/event_loop.h"
+#include "daemon/preview_feed.h"
 #include "daemon/state_dir.h"
+#include "daemon/web_server.h"
 #include "daemon/worker.h"
 
 namespace diminish::hal {
@@ -50,6 +53,7 @@ enum class Condition { NoCamera, TrackingLost, GpuUnavailable, StorageError, Out
 const char* toString(Condition condition);  // "no-camera", "tracking-lost", ...
 
 void logLine(const std::string& line);  // one line to stderr (the journal under systemd), "diminishd: " first
+std::vector<std::string> recentLogLines();  // the last lines logged (at most 200), oldest first
 
 class Daemon final : public EngineListener {
  public:
@@ -78,6 +82,15 @@ class Daemon final : public EngineListener {
       "the replayed source has ended: no frames to process (`diminishctl replay [A:B]` plays it again)";
 
   void handleRequest(uint64_t client, const Peer& peer, const nlohmann::json& id, const nlohmann::json& request);
+  // One request of the command table from either transport: checked (permission, fields), then
+  // dispatched. `client` is the socket client (0 for the web page and the buttons).
+  void runCommand(const Peer& peer, const nlohmann::json& request, Reply reply, uint64_t client);
+  // The setup page (wiring.cpp): its server, and a command from one of its threads run on the loop.
+  void startWeb();
+  nlohmann::json webCommand(const nlohmann::json& request);
+  nlohmann::json webStatus() const;
+  std::optional<std::string> modelThumbnail(const std::string& name) const;
+  std::optional<std::string> snapshotFile(const std::string& file) const;
   void dispatch(Command command, const nlohmann::json& request, Reply reply, uint64_t client);
   void setRoisFromRequest(const nlohmann::json& request, Reply reply);
   void adjustRoi(const nlohmann::json& request, Reply reply);
@@ -118,7 +131,15 @@ class Daemon final : public EngineListener {
   StateDir state_dir_;
   EventLoop loop_;
   std::unique_ptr<ControlServer> server_;
+  std::unique_ptr<PreviewFeed> preview_;  // before engine_: the render thread offers to it
   std::unique_ptr<Engine> engine_;
+  std::unique_ptr<WebServer> web_;
+  nlohmann::json web_status_ = {{"enabled", false}};
+  std::atomic<bool> web_stopping_{false};
+  // Frames processed a second, from the 500 ms tick (for status and /metrics).
+  double frame_rate_ = 0;
+  std::chrono::steady_clock::time_point rate_since_{};
+  uint64_t rate_frames_ = 0;
   Worker worker_;
   std::unique_ptr<hal::ButtonSource> buttons_;
   // A long press waits briefly for the other button's: both together run daemon.ab_long.

@@ -368,6 +368,7 @@ void Engine::setModel(std::shared_ptr<const TexturedModel> model) {
 }
 
 void Engine::setRois(std::vector<CylinderRoi> rois) {
+  if (preview_) preview_->setRois(rois);
   onRender([rois](RenderState& s) {
     s.rois = rois;
     if (s.pipeline) s.pipeline->setRois(rois);
@@ -410,6 +411,24 @@ void Engine::snapshot(std::function<void(std::optional<Snapshot>)> done) {
     }
     loop_.post([done, shot] { done(shot); });
   });
+}
+
+// The views someone watches on the setup page, each at most preview_fps times a second: a copy
+// into the feed's reused buffer, nothing more (the feed encodes on its own thread).
+void Engine::offerPreview(RenderState& s, const ImageFrame& shown, const DiminishFrameResult* r) {
+  const int64_t now = hal::monotonicNowNs();
+  DiminishPipeline* pipeline = r ? s.pipeline.get() : nullptr;
+  std::optional<PreviewFeed::Pose> at;
+  if (pipeline && r->pose) at = PreviewFeed::Pose{*r->pose, pipeline->view()};
+  const cv::Mat& input = pipeline && !pipeline->undistorted().empty() ? pipeline->undistorted() : s.frame.image;
+  if (preview_->wants(PreviewView::Output, now)) preview_->offer(PreviewView::Output, now, shown.image, cv::Mat(), at);
+  if (preview_->wants(PreviewView::Input, now)) preview_->offer(PreviewView::Input, now, input, cv::Mat(), at);
+  if (pipeline && preview_->wants(PreviewView::Ibr, now) && pipeline->ibr().valid()) {
+    const IbrFrame& ibr = pipeline->ibr();
+    preview_->offer(PreviewView::Ibr, now, ibr.colour, cv::Mat(), PreviewFeed::Pose{ibr.pose, ibr.intrinsics});
+  }
+  if (preview_->wants(PreviewView::Mask, now))
+    preview_->offer(PreviewView::Mask, now, input, pipeline ? pipeline->mask() : cv::Mat(), at);
 }
 
 void Engine::renderLoop() {
@@ -476,6 +495,7 @@ void Engine::renderLoop() {
 
     const ImageFrame* shown = &s.frame;
     ImageFrame result;
+    DiminishFrameResult r;
     if (s.mode == EngineMode::Capture && s.session) {
       const CaptureProgress p = s.session->feed(s.frame);
       ++s.session_frames;
@@ -515,7 +535,6 @@ void Engine::renderLoop() {
           notify([why](EngineListener& l) { l.onOutputError(why); });
         }
       }
-      DiminishFrameResult r;
       if (s.pipeline) {
         try {
           r = s.pipeline->process(s.frame, s.output);
@@ -530,6 +549,8 @@ void Engine::renderLoop() {
         s.last_diminished = r.diminished;
         s.last_state = toString(r.state);
         if (r.diminished) ++frames_diminished_;
+        if (r.state == DiminishState::Relocalizing) ++frames_lost_;
+        if (r.relocalized) ++relocalizations_;
         if (!s.reported_state || *s.reported_state != r.state) {
           s.reported_state = r.state;
           const DiminishState state = r.state;
@@ -564,6 +585,7 @@ void Engine::renderLoop() {
     } else {
       s.output_failed = false;
     }
+    if (preview_) offerPreview(s, *shown, s.mode == EngineMode::Diminish && s.pipeline ? &r : nullptr);
     ++frames_processed_;
     const double frame_ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
     last_frame_ms_ = frame_ms;

@@ -28,6 +28,7 @@
 #include "config/settings.h"
 #include "daemon/event_loop.h"
 #include "daemon/frame_slot.h"
+#include "daemon/preview_feed.h"
 #include "hal/camera/camera_source.h"
 #include "hal/camera/open_camera_source.h"
 #include "hal/camera/replay/open_replay_source.h"
@@ -95,6 +96,8 @@ class Engine {
   ~Engine();  // stops both threads
   void start();
   void stop();
+  // Preview frames for the setup page go to `feed` (set before start(); it outlives the engine).
+  void setPreview(PreviewFeed* feed) { preview_ = feed; }
 
   // Loop-thread commands. Each runs on the render thread between frames; callbacks come back on
   // the loop thread.
@@ -133,6 +136,8 @@ class Engine {
   uint64_t framesProcessed() const { return frames_processed_; }
   uint64_t framesDiminished() const { return frames_diminished_; }
   uint64_t framesDropped() const { return slot_.dropped(); }
+  uint64_t framesLost() const { return frames_lost_; }            // while diminishing, without a pose
+  uint64_t relocalizations() const { return relocalizations_; }   // poses found again from the keyframes
   uint64_t framesSkipped() const { return frames_skipped_; }  // unreadable frames a replay passed over
   std::optional<CameraIntrinsics> camera() const;
   double lastFrameMs() const { return last_frame_ms_; }
@@ -158,6 +163,7 @@ class Engine {
   Result<std::unique_ptr<hal::CameraSource>> openSource();
   bool waitForWanted();
   void setWanted(bool wanted);
+  void offerPreview(RenderState& s, const ImageFrame& shown, const DiminishFrameResult* diminished);
 
   EngineConfig config_;
   EventLoop& loop_;
@@ -176,6 +182,8 @@ class Engine {
   std::string output_description_, gpu_description_, banner_;
 
   std::atomic<uint64_t> frames_read_{0}, frames_processed_{0}, frames_diminished_{0}, frames_skipped_{0};
+  std::atomic<uint64_t> frames_lost_{0}, relocalizations_{0};
+  PreviewFeed* preview_ = nullptr;
   static constexpr size_t kMaxSkipReports = 8;
   std::set<std::string> skipped_reported_;  // capture thread only
   std::atomic<double> last_frame_ms_{0};

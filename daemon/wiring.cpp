@@ -101,7 +101,9 @@ int Daemon::run() {
   engine.capture = settings_.capture;
   engine.diminish = diminishOptionsFrom(settings_);
   engine.render = renderSettingsFrom(settings_.render);
+  preview_ = std::make_unique<PreviewFeed>(settings_.web.preview_fps);
   engine_ = std::make_unique<Engine>(engine, loop_, *this);
+  engine_->setPreview(preview_.get());
   engine_->start();
   if (!degraded_.empty()) engine_->setBanner(toString(degraded_.begin()->first));  // a storage error found before the engine existed
   openButtons();
@@ -115,6 +117,7 @@ int Daemon::run() {
     loadModel(model, saved && saved->model == model ? std::optional(saved->rois) : std::nullopt,
               {[](json) {}, [](const std::string& e) { logLine("start: " + e); }});
 
+  startWeb();
   loop_.addTimer(500, [this] { tick(); });
   if (const int period = watchdogPeriodMs(); period > 0) {
     logLine("watchdog every " + std::to_string(period) + " ms");
@@ -129,6 +132,10 @@ int Daemon::run() {
   loop_.run();
 
   notifySystemd("STOPPING=1");
+  // The page first: its threads may wait on replies the loop will no longer give.
+  web_stopping_ = true;
+  if (web_) web_->stop();
+  preview_->stop();
   server_->closeAll();
   engine_->stop();
   if (worker_.busy()) logLine("finishing the work in progress (a save completes; the model stays intact)");

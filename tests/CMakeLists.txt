@@ -18,6 +18,7 @@ endfunction()
 
 add_subdirectory(unit)
 add_subdirectory(integration)  # diminishd through its socket (label integration, docs/daemon.md)
+add_subdirectory(web)  # the setup page in headless chromium (label integration, docs/web.md)
 add_subdirectory(hil)  # real kernel drivers under QEMU (label hil, docs/hil.md)
 add_subdirectory(install)  # cmake --install, systemd units, Debian package (label install)
 add_subdirectory(soak)  # diminishd for minutes on end: RSS, fds, threads, latency (label soak, tools/soak.sh)

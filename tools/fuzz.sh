@@ -40,7 +40,7 @@ case "$out" in /*) ;; *) out="$caller/$out" ;; esac  # the targets run from insi
 if [ -z "$seconds" ] && [ -z "$runs" ]; then seconds=$([ "$smoke" = 1 ] && echo 30 || echo 300); fi
 if [ -z "$seed" ] && [ "$smoke" = 1 ]; then seed=1; fi
 all_targets=(fuzz_model_file fuzz_image_decode fuzz_config fuzz_calibration_json fuzz_datasets fuzz_pixel_conversion
-  fuzz_control_protocol)
+  fuzz_control_protocol fuzz_web_request)
 [ ${#targets[@]} -gt 0 ] || targets=("${all_targets[@]}")
 
 if [ -z "$bin" ]; then

@@ -13,12 +13,14 @@ LIBS=(
   libcamera-dev libgpiod-dev libsystemd-dev linux-libc-dev
   libcamera-ipa  # libcamera's image-processing modules: without them pipelines such as vimc list no camera
   libceres-dev
+  libmicrohttpd-dev  # the setup page's HTTP server (daemon/web), the one systemd-journal-gatewayd uses
   libopencv-contrib-dev  # opencv_aruco: ChArUco boards for `diminish calibrate` (libopencv-dev pulls it in too)
 )
 # Tests and the demo: GoogleTest, real camera sequences, COLMAP to read our exports back.
 TEST=(libgtest-dev libgmock-dev googletest visp-images-data colmap sqlite3)
 # The soak (tools/soak.sh) reads the daemon's status JSON with jq.
 TEST+=(jq)
+TEST+=(chromium python3-websocket)  # the setup page in a real headless browser, driven over the DevTools protocol (tests/web)
 # Install checks (tests/install): systemd-analyze verify/security and systemd-socket-activate,
 # dpkg-shlibdeps and file for the CPack Debian package (tools/package.sh).
 TEST+=(systemd dpkg-dev file)

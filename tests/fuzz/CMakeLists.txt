@@ -23,6 +23,7 @@ diminish_add_fuzzer(fuzz_datasets SOURCES fuzz_datasets.cpp LIBS diminish_hal)
 target_compile_definitions(fuzz_datasets PRIVATE DIMINISH_DATASET_FIXTURES="${PROJECT_SOURCE_DIR}/tests/fixtures/datasets")
 diminish_add_fuzzer(fuzz_pixel_conversion SOURCES fuzz_pixel_conversion.cpp LIBS diminish_hal)
 diminish_add_fuzzer(fuzz_control_protocol SOURCES fuzz_control_protocol.cpp LIBS diminish_daemon)
+diminish_add_fuzzer(fuzz_web_request SOURCES fuzz_web_request.cpp LIBS diminish_web)
 
 # The model and calibration seeds are written by the current code (make_seeds.cpp); the checked-in
 # copies are its output, regenerated with `build-fuzz/fuzz/fuzz_make_seeds tests/fuzz/corpus`.

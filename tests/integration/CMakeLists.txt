@@ -6,7 +6,7 @@ target_link_libraries(diminish_occluded_sequence PRIVATE diminish_config_mapping
 set_target_properties(diminish_occluded_sequence PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
 
 diminish_add_test(test_daemon_integration SOURCES test_daemon_lifecycle.cpp test_daemon_protocol.cpp test_daemon_robustness.cpp
-  daemon_harness.cpp
+  test_daemon_web.cpp daemon_harness.cpp
   LABELS integration)
 target_link_libraries(test_daemon_integration PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_daemon_integration PRIVATE DIMINISH_TEST_BIN_DIR="${CMAKE_BINARY_DIR}/tests")

@@ -58,4 +58,7 @@ target_link_libraries(test_command_table PRIVATE diminish_protocol)
 diminish_add_test(test_request_fields SOURCES daemon/test_request_fields.cpp LABELS unit)
 # daemon/worker.h: job order and the idle hook that returns the heap's free pages (docs/reliability.md).
 diminish_add_test(test_worker SOURCES daemon/test_worker.cpp LABELS unit)
+# daemon/web_server and daemon/preview_feed: the setup page's request handling and preview frames (docs/web.md).
+diminish_add_test(test_web_server SOURCES daemon/test_web_server.cpp daemon/test_preview_feed.cpp LABELS unit)
+target_link_libraries(test_web_server PRIVATE diminish_web)
 target_link_libraries(test_request_fields PRIVATE nlohmann_json::nlohmann_json)

@@ -1,0 +1,262 @@
+#!/usr/bin/env python3
+"""The setup page of diminishd in a real browser (docs/web.md).
+
+Starts diminishd on the ViSP cube with a box pasted into frames 56-59 (a live replay looping over
+them), opens the page in Debian's headless chromium and drives it over the DevTools protocol the
+way an installer would: the preview must show frames; a click on the preview where the box
+stands places the ROI; the "On" button turns diminish on; the "Snapshot" button takes a snapshot,
+and its output is scored inside the box against the untouched frame (the bounds of the daemon's
+integration test: > 18 dB, and 6 dB above the frame with the box). Screenshots are kept in OUT.
+
+Exit 0 on success, 1 on a failure, 77 (skip) only when chromium cannot start or the data is
+missing, saying which.
+"""
+import argparse
+import base64
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+
+SKIP = 77
+BOX = (270, 200, 70, 90)  # where the box stands in the first frame, and its size (pixels)
+ROI_RADIUS_PX, ROI_HEIGHT_PX = 45, 100
+
+
+def log(text):
+    print("web test: " + text, flush=True)
+
+
+def fail(text):
+    log("FAILED: " + text)
+    sys.exit(1)
+
+
+def skip(text):
+    log("SKIPPED: " + text)
+    sys.exit(SKIP)
+
+
+def run(command, **kwargs):
+    result = subprocess.run(command, capture_output=True, text=True, **kwargs)
+    if result.returncode != 0:
+        fail(" ".join(command) + " exited " + str(result.returncode) + ":\n" + result.stdout + result.stderr)
+    return result.stdout
+
+
+class DevTools:
+    """The DevTools protocol over one page's WebSocket: commands and their results."""
+
+    def __init__(self, url):
+        import websocket  # python3-websocket
+        self.ws = websocket.create_connection(url, timeout=60, suppress_origin=True)
+        self.next_id = 0
+
+    def call(self, method, **params):
+        self.next_id += 1
+        self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
+        while True:
+            message = json.loads(self.ws.recv())
+            if message.get("id") == self.next_id:
+                if "error" in message:
+                    raise RuntimeError(method + ": " + json.dumps(message["error"]))
+                return message.get("result", {})
+
+    def evaluate(self, expression):
+        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
+        if "exceptionDetails" in result:
+            raise RuntimeError(expression + ": " + json.dumps(result["exceptionDetails"]))
+        return result["result"].get("value")
+
+    def click(self, x, y):
+        for kind in ("mousePressed", "mouseReleased"):
+            self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
+
+    def click_element(self, element_id):
+        box = self.evaluate("(() => { const e = document.getElementById('%s'); e.scrollIntoView({block: 'center'});"
+                            " const r = e.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2]; })()"
+                            % element_id)
+        self.click(box[0], box[1])
+
+    def screenshot(self, path):
+        data = self.call("Page.captureScreenshot", format="png")["data"]
+        with open(path, "wb") as f:
+            f.write(base64.b64decode(data))
+
+
+def wait_for(what, predicate, timeout):
+    deadline = time.time() + timeout
+    last = None
+    while time.time() < deadline:
+        try:
+            last = predicate()
+            if last:
+                return last
+        except Exception as e:  # the page or the daemon not there yet
+            last = e
+        time.sleep(0.25)
+    fail("timed out waiting for " + what + " (last: " + repr(last) + ")")
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--bin", required=True)
+    parser.add_argument("--tests-bin", required=True)
+    parser.add_argument("--cube", required=True)
+    parser.add_argument("--intrinsics", required=True)
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args()
+
+    if not os.path.isdir(args.cube):
+        skip("no " + args.cube + " (Debian's visp-images-data)")
+    chromium = shutil.which("chromium")
+    if not chromium:
+        skip("no chromium (tools/setup-debian.sh installs it)")
+    try:
+        import websocket  # noqa: F401
+    except ImportError:
+        skip("no python3-websocket (tools/setup-debian.sh installs it)")
+
+    out = os.path.abspath(args.out)
+    shutil.rmtree(out, ignore_errors=True)
+    os.makedirs(out + "/state/models")
+
+    # The model (frames 0-55) and the frames with the box (56-79), as the daemon test makes them.
+    log("capturing the model and pasting the box")
+    run([args.bin + "/diminish", "capture", args.cube, "--intrinsics", args.intrinsics, "--end", "56",
+         "-o", out + "/state/models/cube.t3dm", "-q"])
+    run([args.tests_bin + "/diminish_occluded_sequence", args.cube, args.intrinsics, out + "/state/models/cube.t3dm",
+         "56", "80", ",".join(map(str, BOX)), out + "/box"])
+
+    socket_path = out + "/ctl.sock"
+    with open(out + "/diminishd.toml", "w") as f:
+        f.write(f"""[store]
+state_dir = "{out}/state"
+[daemon]
+socket = "{socket_path}"
+source = "{out}/box/occluded"
+intrinsics = "{args.intrinsics}"
+replay_mode = "live"
+replay_loop = true
+replay_range = "0:4"
+model = "cube"
+output = "null"
+[web]
+listen = "127.0.0.1:0"
+""")
+    daemon_log = open(out + "/diminishd.log", "w")
+    daemon = subprocess.Popen([args.bin + "/diminishd", "--config", out + "/diminishd.toml"], stdout=daemon_log,
+                              stderr=subprocess.STDOUT)
+    browser = None
+    try:
+        def status():
+            text = subprocess.run([args.bin + "/diminishctl", "--socket", socket_path, "--json", "status"],
+                                  capture_output=True, text=True, timeout=30).stdout
+            return json.loads(text) if text.strip() else None
+
+        url = wait_for("the page's address", lambda: (status() or {}).get("web", {}).get("url"), 60)
+        log("daemon up, page at " + url)
+
+        profile = out + "/chromium-profile"
+        browser = subprocess.Popen([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                                    "--remote-debugging-port=0", "--remote-allow-origins=*", "--user-data-dir=" + profile,
+                                    "--window-size=1280,1000", "about:blank"],
+                                   stdout=open(out + "/chromium.log", "w"), stderr=subprocess.STDOUT)
+        port_file = profile + "/DevToolsActivePort"
+        deadline = time.time() + 60
+        while not os.path.exists(port_file) or not open(port_file).read().strip():
+            if browser.poll() is not None or time.time() > deadline:
+                skip("chromium cannot start (see " + out + "/chromium.log)")
+            time.sleep(0.2)
+        devtools_port = open(port_file).read().split()[0]
+        targets = json.load(urllib.request.urlopen("http://127.0.0.1:%s/json/list" % devtools_port, timeout=30))
+        page = next(t for t in targets if t.get("type") == "page")
+        tab = DevTools(page["webSocketDebuggerUrl"])
+        tab.call("Page.enable")
+        tab.call("Runtime.enable")
+        tab.call("Page.navigate", url=url)
+
+        # The preview shows frames: the MJPEG image has the camera's size, and the state is shown.
+        size = wait_for("preview frames", lambda: tab.evaluate(
+            "(() => { const i = document.getElementById('preview');"
+            " return i && i.naturalWidth > 0 ? [i.naturalWidth, i.naturalHeight] : null; })()"), 60)
+        log("preview shows %dx%d frames" % tuple(size))
+        wait_for("the state on the page", lambda: "ready" in (tab.evaluate("document.getElementById('state').textContent") or ""), 30)
+        tab.screenshot(out + "/page-ready.png")
+
+        # Diminish on, from its button; wait for the pose.
+        tab.click_element("diminish-on")
+        wait_for("tracking", lambda: ((status() or {}).get("diminish") or {}).get("pipeline_state") == "tracking", 90)
+        log("diminishing and tracking")
+
+        # Click on the preview where the box stands (its pixel in the output, scaled to the page).
+        tab.evaluate("document.getElementById('radius-px').value = %d; document.getElementById('height-px').value = %d;"
+                     " window.scrollTo(0, 0)" % (ROI_RADIUS_PX, ROI_HEIGHT_PX))
+        rect = tab.evaluate("(() => { const r = document.getElementById('preview').getBoundingClientRect();"
+                            " return [r.left, r.top, r.width, r.height]; })()")
+        x = rect[0] + BOX[0] * rect[2] / size[0]
+        y = rect[1] + BOX[1] * rect[3] / size[1]
+        tab.click(x, y)
+        rois = wait_for("the ROI from the click", lambda: (status() or {}).get("rois"), 30)
+        log("ROI placed by the click: %s" % json.dumps(rois[0]))
+        message = tab.evaluate("document.getElementById('message').textContent")
+        if "place ROI: done" not in message:
+            fail("the page did not say the ROI was placed: " + repr(message))
+
+        # Let frames be diminished with it, then the page's own Snapshot button.
+        start = (status() or {})["diminish"]["frames_diminished"]
+        wait_for("frames diminished with the ROI", lambda: status()["diminish"]["frames_diminished"] > start + 15, 60)
+        tab.click_element("snapshot")
+        link = wait_for("the snapshot links", lambda: tab.evaluate(
+            "(() => { const a = document.querySelector('#snapshot-links a:last-of-type'); return a ? a.href : null; })()"), 30)
+        shot = json.loads(tab.evaluate("document.getElementById('snapshot-links').dataset.snapshot"))
+        tab.screenshot(out + "/page-diminished.png")
+        log("snapshot %s (frame %d, %s)" % (shot["name"], shot["source_index"], shot["pipeline_state"]))
+        output_png = out + "/snapshot-output.png"
+        with urllib.request.urlopen(link, timeout=30) as r, open(output_png, "wb") as f:
+            f.write(r.read())
+        if not shot["diminished"]:
+            fail("the snapshot's frame was not diminished: " + json.dumps(shot))
+
+        # Scored inside the box against the frame without it.
+        name = "%06d.png" % (56 + shot["source_index"])
+        untouched, mask = out + "/box/untouched/" + name, out + "/box/mask/" + name
+        restored = json.loads(run([args.tests_bin + "/diminish_masked_psnr", output_png, untouched, mask]))
+        input_png = out + "/state/snapshots/%s-input.png" % shot["name"]
+        with_box = json.loads(run([args.tests_bin + "/diminish_masked_psnr", input_png, untouched, mask]))
+        log("inside the box, frame %s: output %.1f dB, input with the box %.1f dB (%d pixels)"
+            % (name, restored["psnr"], with_box["psnr"], restored["pixels"]))
+        if restored["pixels"] < 500:
+            fail("the box covers too little of frame " + name)
+        if not (restored["psnr"] > 18.0 and restored["psnr"] > with_box["psnr"] + 6.0):
+            fail("the box was not removed well enough")
+
+        # The page's machine endpoints, as a monitoring system reads them.
+        metrics = urllib.request.urlopen(url + "metrics", timeout=30).read().decode()
+        if "diminish_state{state=\"diminishing\"} 1" not in metrics:
+            fail("/metrics does not say diminishing")
+        log("passed; screenshots in " + out)
+    finally:
+        if browser:
+            browser.terminate()
+            try:
+                browser.wait(20)
+            except subprocess.TimeoutExpired:
+                browser.kill()
+        daemon.send_signal(signal.SIGTERM)
+        try:
+            code = daemon.wait(60)
+        except subprocess.TimeoutExpired:
+            daemon.kill()
+            code = -1
+        if code != 0:
+            log("diminishd exited %s; its log: %s" % (code, out + "/diminishd.log"))
+
+
+if __name__ == "__main__":
+    main()
