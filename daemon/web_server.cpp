@@ -24,7 +24,9 @@ namespace {
 WebResponse jsonResponse(int status, const json& body) {
   WebResponse r;
   r.status = status;
-  r.body = body.dump() + "\n";
+  // Replace, not throw: an error may quote what the client sent (an Origin header, a name), and
+  // that need not be UTF-8.
+  r.body = body.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
   return r;
 }
 
@@ -372,7 +374,7 @@ WebResponse WebServer::route(const WebRequest& request) {
 }
 
 void WebServer::broadcast(const json& event) {
-  const std::string line = "data: " + event.dump() + "\n\n";
+  const std::string line = "data: " + event.dump(-1, ' ', false, json::error_handler_t::replace) + "\n\n";  // a path in a message need not be UTF-8
   {
     std::lock_guard lock(mutex_);
     for (auto& [id, queue] : event_queues_) {

@@ -119,6 +119,17 @@ TEST(WebServer, AStateChangeFromAnotherOriginIsRefused) {
   EXPECT_EQ(f.server.route(tool).status, 200);
 }
 
+// Found by fuzz_web_request: the refusal quoted the Origin header, and JSON of bytes that are
+// not UTF-8 threw (the transport would have answered 500 instead of 403).
+TEST(WebServer, ARefusalQuotingBytesThatAreNotUtf8IsStillJson) {
+  Fixture f;
+  WebRequest other = post("/api/command", R"({"cmd":"capture.start"})");
+  other.headers["origin"] = "http://\xff\xfe.example";
+  const WebResponse r = f.server.route(other);
+  EXPECT_EQ(r.status, 403);
+  EXPECT_FALSE(json::parse(r.body)["ok"].get<bool>());
+}
+
 TEST(WebServer, WithACredentialEveryApiRequestNeedsIt) {
   Fixture f("correct horse battery");
   EXPECT_EQ(f.server.route(get("/")).status, 200) << "the page itself loads, to show the login";
