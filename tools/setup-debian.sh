@@ -20,7 +20,7 @@ LIBS=(
 TEST=(libgtest-dev libgmock-dev googletest visp-images-data colmap sqlite3)
 # The soak (tools/soak.sh) reads the daemon's status JSON with jq.
 TEST+=(jq)
-TEST+=(chromium python3-websocket)  # the setup page in a real headless browser, driven over the DevTools protocol (tests/web)
+TEST+=(chromium python3-websocket curl)  # the setup page in a real headless browser, driven over the DevTools protocol (tests/web)
 # Install checks (tests/install): systemd-analyze verify/security and systemd-socket-activate,
 # dpkg-shlibdeps and file for the CPack Debian package (tools/package.sh).
 TEST+=(systemd dpkg-dev file)

@@ -56,7 +56,8 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
                                    {"store.state_dir=\"" + (dir / "state").string() + "\"",
                                     "daemon.socket=\"" + g_socket + "\"",
                                     "daemon.source=\"v4l2:/dev/diminish-fuzz-no-camera\"",
-                                    "gpu.platform=\"gbm\"", "gpu.drm_node=\"/dev/dri/diminish-fuzz-no-gpu\""},
+                                    "gpu.platform=\"gbm\"", "gpu.drm_node=\"/dev/dri/diminish-fuzz-no-gpu\"",
+                                    "web.enabled=false"},  // the page has its own target (fuzz_web_request)
                                    daemon::daemonOptionChecks());
   // The daemon lives as long as the process (libFuzzer ends it with exit()).
   static daemon::Daemon* the_daemon = new daemon::Daemon(std::move(settings));

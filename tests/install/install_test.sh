@@ -21,7 +21,8 @@ done
 [ -n "$build" ] && [ -n "$source" ] && [ -n "$work" ] || { echo "install_test: --build, --source, --work needed" >&2; exit 2; }
 
 # Highest `systemd-analyze security` exposure (0.0 best .. 10.0 worst) the unit may have. Measured
-# 0.8 with systemd 252 (docs/install.md); dropping one of the big protections crosses this.
+# 1.4 with systemd 252 since the setup page's loopback port (0.7 before; docs/install.md); dropping
+# one more of the big protections crosses this.
 exposure_threshold=1.5
 
 failures=0

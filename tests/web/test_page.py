@@ -83,6 +83,13 @@ class DevTools:
                             % element_id)
         self.click(box[0], box[1])
 
+    def drag(self, x0, y0, x1, y1):
+        self.call("Input.dispatchMouseEvent", type="mousePressed", x=x0, y=y0, button="left", clickCount=1)
+        for k in range(1, 6):
+            self.call("Input.dispatchMouseEvent", type="mouseMoved", x=x0 + (x1 - x0) * k / 5, y=y0 + (y1 - y0) * k / 5,
+                      button="left", buttons=1)
+        self.call("Input.dispatchMouseEvent", type="mouseReleased", x=x1, y=y1, button="left", clickCount=1)
+
     def screenshot(self, path):
         data = self.call("Page.captureScreenshot", format="png")["data"]
         with open(path, "wb") as f:
@@ -235,6 +242,17 @@ listen = "127.0.0.1:0"
             fail("the box covers too little of frame " + name)
         if not (restored["psnr"] > 18.0 and restored["psnr"] > with_box["psnr"] + 6.0):
             fail("the box was not removed well enough")
+
+        # Drag the ROI 40 pixels to the left on the preview: still one ROI, standing elsewhere.
+        before = status()["rois"]
+        tab.drag(x, y, x - 40 * rect[2] / size[0], y)
+        moved = wait_for("the dragged ROI", lambda: [r for r in (status()["rois"] or []) if r["base"] != before[0]["base"]], 30)
+        if len(status()["rois"]) != 1:
+            fail("dragging made %d ROIs" % len(status()["rois"]))
+        shift = sum((a - b) ** 2 for a, b in zip(moved[0]["base"], before[0]["base"])) ** 0.5
+        log("the drag moved the ROI by %.3f model units (radius %.3f)" % (shift, before[0]["radius"]))
+        if not shift > 0.2 * before[0]["radius"]:
+            fail("the drag hardly moved the ROI")
 
         # The page's machine endpoints, as a monitoring system reads them.
         metrics = urllib.request.urlopen(url + "metrics", timeout=30).read().decode()
