@@ -50,7 +50,7 @@ output = "null"
 [web]
 listen = "127.0.0.1:0"
 TOML
-"$bin/diminishd" --config "$out/diminishd.toml" >"$out/diminishd.log" 2>&1 &
+"$bin/diminishd" --config "$out/diminishd.toml" >"$out/diminishd.log" 2>&1 </dev/null &
 daemon=$!
 curls=()
 cleanup() {
@@ -89,7 +89,8 @@ for n in 0 "$clients" 0 "$clients"; do
   sleep "$seconds"
   after=$(ctl --json status)
   for c in "${curls[@]}"; do kill "$c" 2>/dev/null || true; done
-  wait "${curls[@]}" 2>/dev/null || true
+  # Only the clients: a bare `wait` would wait for the daemon too.
+  [ ${#curls[@]} -eq 0 ] || wait "${curls[@]}" 2>/dev/null || true
   received=0
   for ((i = 0; i < n; i++)); do
     received=$((received + $(grep -c -a -- '--frame' "$out/stream-$phase-$i.mjpeg" || true)))

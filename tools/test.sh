@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # README command (2): set up, build, and run every test. Exits non-zero when any test fails.
-#   1. build/ (the README's build): every CTest label but soak (`ctest -L soak` runs the 5-minute
-#      soak on its own; it joins CI once its checks have held over a 60-minute run, issue 17);
+#   1. build/ (the README's build): every CTest label, the 5-minute soak included (soak_short runs
+#      alone, RUN_SERIAL; `bash tools/soak.sh --minutes 60` is the long run, docs/reliability.md);
 #   2. tools/sanitize.sh address: the unit and integration suites and the fuzz smokes under
 #      AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/);
 #   3. tools/sanitize.sh thread: the threaded parts under ThreadSanitizer (build-tsan/).
@@ -13,7 +13,7 @@ bash tools/build.sh
 status=0
 (
   cd build
-  ctest --output-on-failure -j "$(nproc)" --timeout 600 -LE soak
+  ctest --output-on-failure -j "$(nproc)" --timeout 600
 ) || status=$?
 # The unit's sandbox score from install.layout (tests/install), shown even when every test passed.
 if [ -f build/install-test/security.txt ]; then
