@@ -211,9 +211,9 @@ listen = "127.0.0.1:0"
         tab.click(x, y)
         rois = wait_for("the ROI from the click", lambda: (status() or {}).get("rois"), 30)
         log("ROI placed by the click: %s" % json.dumps(rois[0]))
-        message = tab.evaluate("document.getElementById('message').textContent")
-        if "place ROI: done" not in message:
-            fail("the page did not say the ROI was placed: " + repr(message))
+        # The page says so once it has the reply (the status may show the ROI a moment before).
+        wait_for("the page to say the ROI was placed",
+                 lambda: "place ROI: done" in (tab.evaluate("document.getElementById('message').textContent") or ""), 30)
 
         # Let frames be diminished with it, then the page's own Snapshot button.
         start = (status() or {})["diminish"]["frames_diminished"]
