@@ -246,9 +246,12 @@ listen = "127.0.0.1:0"
         # Drag the ROI 40 pixels to the left on the preview: still one ROI, standing elsewhere.
         before = status()["rois"]
         tab.drag(x, y, x - 40 * rect[2] / size[0], y)
-        moved = wait_for("the dragged ROI", lambda: [r for r in (status()["rois"] or []) if r["base"] != before[0]["base"]], 30)
-        if len(status()["rois"]) != 1:
-            fail("dragging made %d ROIs" % len(status()["rois"]))
+        # The page moves it in two commands (a placement where the drag ended, then the list with
+        # it in the old one's place): wait for the page to say so, then for one ROI, elsewhere.
+        wait_for("the page to say the ROI moved",
+                 lambda: "moved" in (tab.evaluate("document.getElementById('message').textContent") or ""), 30)
+        moved = wait_for("one ROI, moved", lambda: (lambda rois: rois if len(rois) == 1 and rois[0]["base"] != before[0]["base"]
+                                                     else None)(status()["rois"] or []), 30)
         shift = sum((a - b) ** 2 for a, b in zip(moved[0]["base"], before[0]["base"])) ** 0.5
         log("the drag moved the ROI by %.3f model units (radius %.3f)" % (shift, before[0]["radius"]))
         if not shift > 0.2 * before[0]["radius"]:
