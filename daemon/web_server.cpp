@@ -95,7 +95,6 @@ std::string prometheusMetrics(const json& status) {
   const json source = status.value("source", json::object());
   const json latency = source.value("latency", json::object());
   const json web = status.value("web", json::object());
-  const json diminish = status.value("diminish", json::object());
   out.precision(10);
   metric("diminish_up", "gauge", "1 while the daemon answers", 1);
   metric("diminish_ready", "gauge", "1 when /healthz says ready", healthOf(status).first == 200 ? 1 : 0);
@@ -130,7 +129,6 @@ std::string prometheusMetrics(const json& status) {
   metric("diminish_web_streams", "gauge", "Preview and event streams open", number(web, "streams"));
   metric("diminish_web_refused_total", "counter", "HTTP requests refused (limits, credential, origin)", number(web, "refused"));
   metric("diminish_uptime_seconds", "counter", "Seconds since the daemon started", status.value("uptime_s", 0.0));
-  (void)diminish;
   return out.str();
 }
 
