@@ -1,8 +1,11 @@
 #include "algo/capture/feature_tracking.h"
 
+#include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -28,22 +31,56 @@ void LkTracker::track(const LkPyramid& previous, const LkPyramid& next, const st
   const cv::Size window(options_.lk_window_px, options_.lk_window_px);
   const cv::TermCriteria criteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
   const int flags = use_initial_guess ? cv::OPTFLOW_USE_INITIAL_FLOW : 0;
-  cv::calcOpticalFlowPyrLK(previous.levels, next.levels, from, to, status_, error_, window, options_.lk_levels,
-                           criteria, flags);
-  back_ = from;
-  cv::calcOpticalFlowPyrLK(next.levels, previous.levels, to, back_, back_status_, back_error_, window,
-                           options_.lk_levels, criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
+  const size_t count = from.size();
+  const size_t share_count = std::clamp<size_t>(size_t(std::max(1, cv::getNumThreads())), 1, count);
+  if (shares_.size() != share_count) shares_.resize(share_count);
+  const auto bounds = [&](size_t s) { return std::pair<size_t, size_t>(s * count / share_count, (s + 1) * count / share_count); };
+  for (size_t s = 0; s < share_count; ++s) {
+    const auto [begin, end] = bounds(s);
+    Share& share = shares_[s];
+    share.from.assign(from.begin() + long(begin), from.begin() + long(end));
+    share.to.assign(to.begin() + long(begin), to.begin() + long(end));
+  }
+  // One pointer captured: std::function keeps a lambda that small in place instead of on the heap.
+  struct Job {
+    LkTracker* self;
+    const LkPyramid *previous, *next;
+    cv::Size window;
+    cv::TermCriteria criteria;
+    int flags;
+  } job{this, &previous, &next, window, criteria, flags};
+  const Job* j = &job;
+  cv::parallel_for_(
+      cv::Range(0, int(share_count)),
+      [j](const cv::Range& range) {
+        for (int s = range.start; s < range.end; ++s) {
+          Share& share = j->self->shares_[size_t(s)];
+          const int levels = j->self->options_.lk_levels;
+          cv::calcOpticalFlowPyrLK(j->previous->levels, j->next->levels, share.from, share.to, share.status, share.error,
+                                   j->window, levels, j->criteria, j->flags);
+          share.back = share.from;
+          cv::calcOpticalFlowPyrLK(j->next->levels, j->previous->levels, share.to, share.back, share.back_status,
+                                   share.back_error, j->window, levels, j->criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
+        }
+      },
+      double(share_count));
   const float border = 2.0f;
   const float max_x = float(next.size.width) - 1 - border, max_y = float(next.size.height) - 1 - border;
   const double max_fb2 = options_.max_forward_backward_px * options_.max_forward_backward_px;
-  for (size_t i = 0; i < from.size(); ++i) {
-    if (!status_[i] || !back_status_[i]) continue;
-    if (error_[i] > options_.max_photometric_error) continue;
-    const cv::Point2f d = back_[i] - from[i];
-    if (double(d.x) * d.x + double(d.y) * d.y > max_fb2) continue;
-    const cv::Point2f& p = to[i];
-    if (!(p.x >= border && p.y >= border && p.x <= max_x && p.y <= max_y)) continue;
-    ok[i] = 1;
+  for (size_t s = 0; s < share_count; ++s) {
+    const auto [begin, end] = bounds(s);
+    const Share& share = shares_[s];
+    for (size_t j = 0; j < end - begin; ++j) {
+      const size_t i = begin + j;
+      to[i] = share.to[j];
+      if (!share.status[j] || !share.back_status[j]) continue;
+      if (share.error[j] > options_.max_photometric_error) continue;
+      const cv::Point2f d = share.back[j] - from[i];
+      if (double(d.x) * d.x + double(d.y) * d.y > max_fb2) continue;
+      const cv::Point2f& p = to[i];
+      if (!(p.x >= border && p.y >= border && p.x <= max_x && p.y <= max_y)) continue;
+      ok[i] = 1;
+    }
   }
 }
 

@@ -30,10 +30,17 @@ class LkTracker {
              std::vector<cv::Point2f>& to, std::vector<uchar>& ok, bool use_initial_guess = false);
 
  private:
+  // One contiguous share of the points, tracked by one thread: calcOpticalFlowPyrLK given all
+  // the points makes a stripe, and a heap buffer, per point and level (1,000 allocations a frame
+  // at tracking's 300 corners); called on a share from inside a parallel loop it runs serially,
+  // with one buffer per level. The per-point results are the same either way.
+  struct Share {
+    std::vector<cv::Point2f> from, to, back;
+    std::vector<uchar> status, back_status;
+    std::vector<float> error, back_error;
+  };
   CaptureOptions options_;
-  std::vector<cv::Point2f> back_;
-  std::vector<uchar> status_, back_status_;
-  std::vector<float> error_, back_error_;
+  std::vector<Share> shares_;
 };
 
 // Harris corners (goodFeaturesToTrack with the Harris score) where `mask` is non-zero (empty:
