@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
+#include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
@@ -39,6 +41,71 @@ double msSince(std::chrono::steady_clock::time_point& since) {
 
 bool samePose(const WorldToCamera& a, const WorldToCamera& b) {
   return (a.rotation - b.rotation).cwiseAbs().maxCoeff() < 1e-12 && (a.translation - b.translation).cwiseAbs().maxCoeff() < 1e-12;
+}
+
+// Levenberg-Marquardt on the reprojection error of the given points, from `pose`: what
+// cv::solvePnPRefineLM does (at most 20 iterations, the same minimum), without its heap buffers
+// (it allocated ~300 times a frame for tracking's 300 points): one 6x6 system on the stack. The
+// update is a rotation and shift applied to the whole camera transform, on the left.
+void refinePoseLm(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
+                  WorldToCamera& pose) {
+  const double fx = k(0, 0), fy = k(1, 1), cx = k(0, 2), cy = k(1, 2);
+  const size_t n = std::min(object.size(), image.size());
+  const auto cost = [&](const WorldToCamera& p) {
+    double sum = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d c = p.apply(Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
+      if (!(c.z() > 0)) return std::numeric_limits<double>::infinity();
+      const double du = fx * c.x() / c.z() + cx - image[i].x, dv = fy * c.y() / c.z() + cy - image[i].y;
+      sum += du * du + dv * dv;
+    }
+    return sum;
+  };
+  double current = cost(pose);
+  if (!std::isfinite(current)) return;
+  double lambda = 1e-3;
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d c = pose.apply(Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
+      const double iz = 1.0 / c.z();
+      const Eigen::Vector2d r(fx * c.x() * iz + cx - image[i].x, fy * c.y() * iz + cy - image[i].y);
+      Eigen::Matrix<double, 2, 3> jp;
+      jp << fx * iz, 0, -fx * c.x() * iz * iz, 0, fy * iz, -fy * c.y() * iz * iz;
+      Eigen::Matrix<double, 3, 6> jc;
+      jc << 0, c.z(), -c.y(), 1, 0, 0,  //
+          -c.z(), 0, c.x(), 0, 1, 0,    //
+          c.y(), -c.x(), 0, 0, 0, 1;    // d(c)/d(rotation, shift): -[c]x | I
+      const Eigen::Matrix<double, 2, 6> j = jp * jc;
+      h.noalias() += j.transpose() * j;
+      g.noalias() += j.transpose() * r;
+    }
+    bool improved = false;
+    Eigen::Matrix<double, 6, 1> step;
+    for (int attempt = 0; attempt < 10 && !improved; ++attempt) {
+      Eigen::Matrix<double, 6, 6> a = h;
+      a.diagonal() *= 1 + lambda;
+      step = a.ldlt().solve(-g);
+      if (!step.allFinite()) break;
+      const double angle = step.head<3>().norm();
+      const Eigen::Matrix3d turn =
+          angle > 0 ? Eigen::AngleAxisd(angle, step.head<3>() / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
+      const WorldToCamera candidate{turn * pose.rotation, turn * pose.translation + step.tail<3>()};
+      const double next = cost(candidate);
+      if (next < current) {
+        const double gain = current - next;
+        pose = candidate;
+        current = next;
+        improved = true;
+        lambda = std::max(lambda / 10, 1e-12);
+        if (gain <= 1e-12 * (1 + next)) return;  // converged
+      } else {
+        lambda *= 10;
+      }
+    }
+    if (!improved || step.norm() < 1e-12) return;
+  }
 }
 
 }  // namespace
@@ -118,10 +185,17 @@ void PoseSolver::refineFrom(const std::vector<cv::Point3f>& object, const std::v
   // Refine on the points in in_object_ / in_image_, judge every point against the refined pose,
   // and once more on the points that agree with it (the refined pose usually wins back a few).
   for (int round = 0; round < 2 && in_object_.size() >= 6; ++round) {
-    cv::solvePnPRefineLM(in_object_, in_image_, k, cv::noArray(), rvec_, tvec_);
-    cv::Rodrigues(rvec_, rotation_);
-    cv::cv2eigen(rotation_, pose.rotation);
-    cv::cv2eigen(tvec_, pose.translation);
+    // From the current estimate (RANSAC's, or the last round's) in rvec_ / tvec_.
+    const Eigen::Vector3d axis(rvec_.at<double>(0), rvec_.at<double>(1), rvec_.at<double>(2));
+    const double angle = axis.norm();
+    pose.rotation = angle > 0 ? Eigen::AngleAxisd(angle, axis / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    pose.translation = Eigen::Vector3d(tvec_.at<double>(0), tvec_.at<double>(1), tvec_.at<double>(2));
+    refinePoseLm(in_object_, in_image_, k, pose);
+    const Eigen::AngleAxisd refined(pose.rotation);
+    for (int i = 0; i < 3; ++i) {
+      rvec_.at<double>(i) = refined.angle() * refined.axis()(i);
+      tvec_.at<double>(i) = pose.translation(i);
+    }
     if (!pose.isFinite()) {
       result.failure = "pose refinement diverged";
       return;
