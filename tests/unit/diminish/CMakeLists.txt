@@ -24,3 +24,11 @@ target_link_libraries(test_diminish_pipeline PRIVATE diminish_dr diminish_eval d
 diminish_add_test(test_run_cli SOURCES test_run_cli.cpp LABELS unit)
 target_link_libraries(test_run_cli PRIVATE nlohmann_json::nlohmann_json)
 add_dependencies(test_run_cli diminish)
+# The frame path allocates nothing in the steady state: counted by a malloc that counts, which
+# sanitizer builds cannot take (they replace malloc themselves).
+if(NOT DIMINISH_SANITIZE)
+  diminish_add_test(test_frame_path_allocations SOURCES test_frame_path_allocations.cpp ../support/counting_allocator.cpp
+    LABELS unit)
+  target_link_libraries(test_frame_path_allocations PRIVATE diminish_dr diminish_hal_gpu diminish_config_mapping)
+  set_target_properties(test_frame_path_allocations PROPERTIES ENABLE_EXPORTS ON)  # named call stacks
+endif()

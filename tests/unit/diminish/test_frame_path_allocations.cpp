@@ -1,0 +1,116 @@
+// Heap allocations on the frame path in the steady state (issue 19 asks for none): the whole
+// diminish loop (undistort, tracking by synthesis, the IBR render and its read-back, mask,
+// composite, colour ratios in the background) on the real ViSP cube video, counted by a malloc
+// that counts (tests/unit/support/counting_allocator.h) over 100 tracked frames after a warm-up.
+// The frames go back and forth over 56..79 so that the camera keeps moving and tracking never
+// stops.
+//
+// Not at 0 yet: most of what is left is inside OpenCV (solvePnPRansac, the filter engines of
+// boxFilter / erode / dilate / Sobel, the stripes of remap and pyrDown). kMaxAllocations holds
+// what has been removed so far (docs/performance.md lists each step); lower it with each step,
+// and make it 0 when the last goes. Run with ALLOC_SITES=1 for the call stacks of one frame's.
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "algo/capture/capture_session.h"
+#include "algo/diminish/diminish_pipeline.h"
+#include "config/option_mapping.h"
+#include "config/settings.h"
+#include "tests/unit/diminish/test_tracking_data.h"
+#include "tests/unit/render/gpu_test_support.h"
+#include "tests/unit/support/counting_allocator.h"
+
+using namespace diminish;
+using namespace diminish::test;
+
+namespace {
+
+constexpr int kCaptureEnd = 56;
+// Over the 100 measured frames, all threads. Measured 40,420 (404 a frame) after the LK shares and
+// the LM refinement of our own; 178,249 before them.
+constexpr uint64_t kMaxAllocations = 45'000;
+
+// 56, 57, ..., 79, 78, ..., 57, 56, 57, ...: the index of the n-th frame fed.
+size_t pingPong(size_t n, size_t count) {
+  const size_t period = 2 * (count - 1);
+  const size_t p = n % period;
+  return p < count ? p : period - p;
+}
+
+}  // namespace
+
+TEST(FramePath, AllocationsOverAHundredTrackedFramesStayWithinTheirBound) {
+  const CubeVideo video = loadCubeVideo();
+  if (!video.why_not.empty()) GTEST_SKIP() << video.why_not;
+  if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
+  CaptureSession session(video.intrinsics, CaptureOptions{});
+  for (int i = 0; i < kCaptureEnd; ++i) {
+    ImageFrame f;
+    f.image = video.frames[size_t(i)];
+    f.sequence = uint64_t(i);
+    f.timestamp_ns = i * kFrameIntervalNs;
+    session.feed(f);
+  }
+  session.finish();
+  const auto model = std::make_shared<const TexturedModel>(session.model());
+  std::vector<cv::Mat> frames(video.frames.begin() + kCaptureEnd, video.frames.end());
+  ASSERT_GT(frames.size(), 10u);
+
+  // The configuration the daemon runs with: the defaults.
+  const Settings settings = loadSettings("");
+  DiminishPipeline pipeline(model, video.intrinsics, diminishOptionsFrom(settings), renderSettingsFrom(settings.render));
+  cv::Mat output;
+  size_t fed = 0;
+  const auto feed = [&] {
+    ImageFrame f;
+    f.image = frames[pingPong(fed, frames.size())];
+    f.sequence = fed;
+    f.timestamp_ns = int64_t(fed) * kFrameIntervalNs;
+    ++fed;
+    return pipeline.process(f, output);
+  };
+  // Warm-up: relocalize, place the ROI where the cube stands, two passes over the frames (the
+  // buffers reach their sizes, the photometric worker and the texture cache settle).
+  std::optional<CylinderRoi> roi;
+  while (fed < 4 * frames.size() && !roi) {
+    const DiminishFrameResult r = feed();
+    if (r.pose) roi = pipeline.placeRoi({192, 150}, 35, 90);
+  }
+  ASSERT_TRUE(roi) << "no pose, so no ROI, in the warm-up";
+  pipeline.setRois({*roi});
+  for (size_t i = 0; i < 2 * frames.size(); ++i) feed();
+
+  constexpr size_t kMeasured = 100;
+  size_t tracked = 0, diminished = 0;
+  uint64_t all_threads = 0, this_thread = 0, worst_frame = 0;
+  for (size_t i = 0; i < kMeasured; ++i) {
+    resetAllocationCounts();
+    const DiminishFrameResult r = feed();
+    const AllocationCounts counts = allocationCounts();
+    all_threads += counts.all_threads;
+    this_thread += counts.this_thread;
+    worst_frame = std::max(worst_frame, counts.all_threads);
+    if (r.pose && !r.relocalized) ++tracked;
+    if (r.diminished) ++diminished;
+  }
+  std::printf("frame path: %llu allocations over %zu frames (%llu on the calling thread, at most %llu in one frame); "
+              "%zu tracked, %zu diminished\n",
+              (unsigned long long)all_threads, kMeasured, (unsigned long long)this_thread, (unsigned long long)worst_frame,
+              tracked, diminished);
+  // Steady state: every measured frame tracked (none relocalized) and diminished.
+  EXPECT_EQ(tracked, kMeasured);
+  EXPECT_EQ(diminished, kMeasured);
+  EXPECT_LE(all_threads, kMaxAllocations);
+  if (all_threads > kMaxAllocations || std::getenv("ALLOC_SITES")) {
+    // Where they come from: the call stacks of the first few on this thread, in one more frame.
+    startRecordingAllocationSites(std::getenv("ALLOC_SITES") ? 4096 : 12);
+    feed();
+    stopRecordingAndPrintAllocationSites();
+  }
+}
