@@ -51,6 +51,7 @@ target_link_libraries(diminish_render PUBLIC diminish_algo PkgConfig::GLESV2 Thr
 # registration (5), and the loop that joins them (diminish_pipeline.h). ----
 add_library(diminish_dr STATIC
   diminish/mesh_depth.cpp
+  diminish/pnp_ransac.cpp
   diminish/synthesis_tracker.cpp
   diminish/relocalizer.cpp
   diminish/scene_up.cpp

@@ -139,7 +139,7 @@ class Relocalizer {
   cv::Ptr<cv::Feature2D> detector_;  // ORB or SIFT
   cv::Ptr<cv::DescriptorMatcher> index_;  // every entry's descriptors, for the votes
   std::vector<std::pair<int, int>> owner_;  // per row of the index: its entry and row there
-  PoseSolver solver_;
+  PoseSolver solver_{PoseSolver::Ransac::OpenCv};  // synthesis_tracker.h says why
   cv::Mat roi_kernel_;
   std::vector<Entry> entries_;
   BuildStats stats_;

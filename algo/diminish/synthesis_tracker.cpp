@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "algo/diminish/mesh_depth.h"
+#include "algo/diminish/pnp_ransac.h"
 
 namespace diminish {
 
@@ -43,71 +44,6 @@ bool samePose(const WorldToCamera& a, const WorldToCamera& b) {
   return (a.rotation - b.rotation).cwiseAbs().maxCoeff() < 1e-12 && (a.translation - b.translation).cwiseAbs().maxCoeff() < 1e-12;
 }
 
-// Levenberg-Marquardt on the reprojection error of the given points, from `pose`: what
-// cv::solvePnPRefineLM does (at most 20 iterations, the same minimum), without its heap buffers
-// (it allocated ~300 times a frame for tracking's 300 points): one 6x6 system on the stack. The
-// update is a rotation and shift applied to the whole camera transform, on the left.
-void refinePoseLm(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
-                  WorldToCamera& pose) {
-  const double fx = k(0, 0), fy = k(1, 1), cx = k(0, 2), cy = k(1, 2);
-  const size_t n = std::min(object.size(), image.size());
-  const auto cost = [&](const WorldToCamera& p) {
-    double sum = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d c = p.apply(Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
-      if (!(c.z() > 0)) return std::numeric_limits<double>::infinity();
-      const double du = fx * c.x() / c.z() + cx - image[i].x, dv = fy * c.y() / c.z() + cy - image[i].y;
-      sum += du * du + dv * dv;
-    }
-    return sum;
-  };
-  double current = cost(pose);
-  if (!std::isfinite(current)) return;
-  double lambda = 1e-3;
-  for (int iteration = 0; iteration < 20; ++iteration) {
-    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d c = pose.apply(Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
-      const double iz = 1.0 / c.z();
-      const Eigen::Vector2d r(fx * c.x() * iz + cx - image[i].x, fy * c.y() * iz + cy - image[i].y);
-      Eigen::Matrix<double, 2, 3> jp;
-      jp << fx * iz, 0, -fx * c.x() * iz * iz, 0, fy * iz, -fy * c.y() * iz * iz;
-      Eigen::Matrix<double, 3, 6> jc;
-      jc << 0, c.z(), -c.y(), 1, 0, 0,  //
-          -c.z(), 0, c.x(), 0, 1, 0,    //
-          c.y(), -c.x(), 0, 0, 0, 1;    // d(c)/d(rotation, shift): -[c]x | I
-      const Eigen::Matrix<double, 2, 6> j = jp * jc;
-      h.noalias() += j.transpose() * j;
-      g.noalias() += j.transpose() * r;
-    }
-    bool improved = false;
-    Eigen::Matrix<double, 6, 1> step;
-    for (int attempt = 0; attempt < 10 && !improved; ++attempt) {
-      Eigen::Matrix<double, 6, 6> a = h;
-      a.diagonal() *= 1 + lambda;
-      step = a.ldlt().solve(-g);
-      if (!step.allFinite()) break;
-      const double angle = step.head<3>().norm();
-      const Eigen::Matrix3d turn =
-          angle > 0 ? Eigen::AngleAxisd(angle, step.head<3>() / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
-      const WorldToCamera candidate{turn * pose.rotation, turn * pose.translation + step.tail<3>()};
-      const double next = cost(candidate);
-      if (next < current) {
-        const double gain = current - next;
-        pose = candidate;
-        current = next;
-        improved = true;
-        lambda = std::max(lambda / 10, 1e-12);
-        if (gain <= 1e-12 * (1 + next)) return;  // converged
-      } else {
-        lambda *= 10;
-      }
-    }
-    if (!improved || step.norm() < 1e-12) return;
-  }
-}
-
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -124,17 +60,33 @@ void PoseSolver::solve(const std::vector<cv::Point3f>& object, const std::vector
     result.failure = "too few 3D-2D correspondences";
     return;
   }
-  if (guess) {
-    setPose(*guess);
+  bool found = false;
+  if (ransac_kind_ == Ransac::Ours) {
+    PnpRansacOptions ransac;
+    ransac.max_iterations = gate.iterations;
+    ransac.reprojection_px = gate.reprojection_px;
+    WorldToCamera found_pose;
+    found = ransac_.solve(object, image, k, ransac, guess, found_pose, ransac_inliers_);
+    if (found) setPose(found_pose);
   } else {
-    rvec_.create(3, 1, CV_64F);
-    tvec_.create(3, 1, CV_64F);
-    rvec_.setTo(0);
-    tvec_.setTo(0);
+    if (guess) {
+      setPose(*guess);
+    } else {
+      rotation_vector_.setZero();
+      translation_.setZero();
+    }
+    cv::Mat rvec(3, 1, CV_64F), tvec(3, 1, CV_64F);
+    for (int i = 0; i < 3; ++i) {
+      rvec.at<double>(i) = rotation_vector_(i);
+      tvec.at<double>(i) = translation_(i);
+    }
+    found = cv::solvePnPRansac(object, image, k, cv::noArray(), rvec, tvec, guess != nullptr, gate.iterations,
+                               float(gate.reprojection_px), 0.99, ransac_inliers_, cv::SOLVEPNP_EPNP);
+    for (int i = 0; i < 3; ++i) {
+      rotation_vector_(i) = rvec.at<double>(i);
+      translation_(i) = tvec.at<double>(i);
+    }
   }
-  const bool found = cv::solvePnPRansac(object, image, k, cv::noArray(), rvec_, tvec_, guess != nullptr,
-                                        gate.iterations, float(gate.reprojection_px), 0.99, ransac_inliers_,
-                                        cv::SOLVEPNP_EPNP);
   if (!found || ransac_inliers_.size() < 6) {
     result.failure = "EPnP + RANSAC found no consistent pose";
     return;
@@ -149,9 +101,11 @@ void PoseSolver::solve(const std::vector<cv::Point3f>& object, const std::vector
 }
 
 void PoseSolver::setPose(const WorldToCamera& pose) {
-  cv::eigen2cv(pose.rotation, rotation_);
-  cv::Rodrigues(rotation_, rvec_);
-  cv::eigen2cv(pose.translation, tvec_);
+  const Eigen::AngleAxisd turn(pose.rotation);
+  for (int i = 0; i < 3; ++i) {
+    rotation_vector_(i) = turn.angle() * turn.axis()(i);
+    translation_(i) = pose.translation(i);
+  }
 }
 
 double PoseSolver::judge(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image,
@@ -185,17 +139,12 @@ void PoseSolver::refineFrom(const std::vector<cv::Point3f>& object, const std::v
   // Refine on the points in in_object_ / in_image_, judge every point against the refined pose,
   // and once more on the points that agree with it (the refined pose usually wins back a few).
   for (int round = 0; round < 2 && in_object_.size() >= 6; ++round) {
-    // From the current estimate (RANSAC's, or the last round's) in rvec_ / tvec_.
-    const Eigen::Vector3d axis(rvec_.at<double>(0), rvec_.at<double>(1), rvec_.at<double>(2));
-    const double angle = axis.norm();
-    pose.rotation = angle > 0 ? Eigen::AngleAxisd(angle, axis / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
-    pose.translation = Eigen::Vector3d(tvec_.at<double>(0), tvec_.at<double>(1), tvec_.at<double>(2));
+    // From the current estimate (RANSAC's, or the last round's).
+    const double angle = rotation_vector_.norm();
+    pose.rotation = angle > 0 ? Eigen::AngleAxisd(angle, rotation_vector_ / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    pose.translation = translation_;
     refinePoseLm(in_object_, in_image_, k, pose);
-    const Eigen::AngleAxisd refined(pose.rotation);
-    for (int i = 0; i < 3; ++i) {
-      rvec_.at<double>(i) = refined.angle() * refined.axis()(i);
-      tvec_.at<double>(i) = pose.translation(i);
-    }
+    setPose(pose);
     if (!pose.isFinite()) {
       result.failure = "pose refinement diverged";
       return;

@@ -13,15 +13,23 @@
 #include "algo/capture/feature_tracking.h"
 #include "algo/core/camera_intrinsics.h"
 #include "algo/core/pose.h"
+#include "algo/diminish/pnp_ransac.h"
 #include "algo/diminish/tracking_options.h"
 
 namespace diminish {
 
 // The 3D-2D registration step shared by tracking and relocalization: EPnP + RANSAC, Levenberg-
 // Marquardt refinement on the inliers, every point judged again against the refined pose, and
-// the quality gate. Buffers are kept between calls.
+// the quality gate. Buffers are kept between calls; no heap allocation once they have grown.
 class PoseSolver {
  public:
+  // Which RANSAC: ours (pnp_ransac.h: no heap allocation, for the frame path), or
+  // cv::solvePnPRansac with EPnP, which relocalization keeps: it runs once per loss, and its
+  // acceptance figures were measured with it (with ours one dino view at the 1 degree limit of
+  // bench reloc's "right" moved from 0.82 to 1.09 degrees).
+  enum class Ransac { Ours, OpenCv };
+  explicit PoseSolver(Ransac ransac = Ransac::Ours) : ransac_kind_(ransac) {}
+
   struct Gate {
     double reprojection_px = 3;  // RANSAC inlier distance, and what counts as an inlier after refinement
     int iterations = 100;
@@ -46,7 +54,9 @@ class PoseSolver {
   void refineFrom(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
                   const Gate& gate, TrackingResult& result);
 
-  cv::Mat rvec_, tvec_, rotation_;
+  Eigen::Vector3d rotation_vector_ = Eigen::Vector3d::Zero(), translation_ = Eigen::Vector3d::Zero();  // the estimate
+  Ransac ransac_kind_;
+  PnpRansac ransac_;
   std::vector<int> ransac_inliers_;
   std::vector<cv::Point3f> in_object_;
   std::vector<cv::Point2f> in_image_;

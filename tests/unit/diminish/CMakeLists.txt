@@ -10,9 +10,9 @@ target_link_libraries(test_tracking PRIVATE diminish_dr diminish_eval diminish_h
 diminish_add_test(test_relocalization_stills SOURCES test_relocalization_stills.cpp LABELS unit)
 target_link_libraries(test_relocalization_stills PRIVATE diminish_dr)
 # ROI cylinders, scene up, region blending across the border and photometric registration
-# (algo/diminish/roi.h, scene_up.h, compositor.h, photometric_registration.h), on the CPU; the
-# scene-up tests also capture the ViSP cube video and build templeRing offline.
-diminish_add_test(test_roi SOURCES test_roi.cpp test_photometric.cpp LABELS unit)
+# (algo/diminish/roi.h, scene_up.h, compositor.h, photometric_registration.h) and EPnP + RANSAC
+# (pnp_ransac.h), on the CPU; the scene-up tests also capture the ViSP cube video and build templeRing offline.
+diminish_add_test(test_roi SOURCES test_roi.cpp test_photometric.cpp test_pnp_ransac.cpp LABELS unit)
 target_link_libraries(test_roi PRIVATE diminish_dr diminish_synth)
 # The photometric loop through the GPU renderer (IbrRenderer::setColourRatios), then the composite.
 diminish_add_test(test_roi_gpu SOURCES test_photometric_gpu.cpp LABELS unit)

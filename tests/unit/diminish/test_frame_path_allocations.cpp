@@ -5,8 +5,8 @@
 // The frames go back and forth over 56..79 so that the camera keeps moving and tracking never
 // stops.
 //
-// Not at 0 yet: most of what is left is inside OpenCV (solvePnPRansac, the filter engines of
-// boxFilter / erode / dilate / Sobel, the stripes of remap and pyrDown). kMaxAllocations holds
+// Not at 0 yet: most of what is left is inside OpenCV (the filter engines of boxFilter / erode /
+// dilate / Sobel, the stripes of remap and pyrDown, cornerSubPix) and the renderer. kMaxAllocations holds
 // what has been removed so far (docs/performance.md lists each step); lower it with each step,
 // and make it 0 when the last goes. Run with ALLOC_SITES=1 for the call stacks of one frame's.
 #include <algorithm>
@@ -32,9 +32,10 @@ using namespace diminish::test;
 namespace {
 
 constexpr int kCaptureEnd = 56;
-// Over the 100 measured frames, all threads. Measured 40,420 (404 a frame) after the LK shares and
-// the LM refinement of our own; 178,249 before them.
-constexpr uint64_t kMaxAllocations = 45'000;
+// Over the 100 measured frames, all threads (the run is deterministic to a few): 178,249 at
+// first; 40,420 after the LK shares and the LM refinement of our own; 25,097 with our EPnP +
+// RANSAC (pnp_ransac.h) on the frame path.
+constexpr uint64_t kMaxAllocations = 27'000;
 
 // 56, 57, ..., 79, 78, ..., 57, 56, 57, ...: the index of the n-th frame fed.
 size_t pingPong(size_t n, size_t count) {
