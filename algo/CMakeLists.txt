@@ -5,6 +5,7 @@ add_library(diminish_algo STATIC
   core/atomic_file.cpp
   core/frame_range.cpp
   core/allocator_tuning.cpp
+  core/box_filter.cpp
   model/triangle_fans.cpp
   model/image_codec.cpp
   model/model_schema.cpp

@@ -160,35 +160,41 @@ RoiCompositor::Residual RoiCompositor::surroundResidual(const cv::Mat& live_bgr,
     result.outlier_fraction = static_cast<double>(outliers) / static_cast<double>(result.pixels);
   }
 
-  // Local zero-mean normalised cross-correlation over the ring's bounding box (9x9 windows).
+  // Local zero-mean normalised cross-correlation over the ring's bounding box (9x9 windows), in
+  // views of frame-sized buffers: the box changes size every frame, the buffers do not.
   const cv::Rect& box = ring_bounds_;
-  live_grey_.create(box.size(), CV_32F);
-  ibr_grey_.create(box.size(), CV_32F);
+  const cv::Rect corner(0, 0, box.width, box.height);
+  const auto view = [&](cv::Mat& buffer) {
+    buffer.create(size, CV_32F);
+    return buffer(corner);
+  };
+  cv::Mat live_grey = view(live_grey_), ibr_grey = view(ibr_grey_), product = view(product_), mean_live = view(mean_live_),
+          mean_ibr = view(mean_ibr_), mean_ll = view(mean_ll_), mean_ii = view(mean_ii_), mean_li = view(mean_li_);
   for (int y = 0; y < box.height; ++y) {
     const cv::Vec4b* ibr = ibr_bgra.ptr<cv::Vec4b>(box.y + y) + box.x;
     const cv::Vec3b* live = live_bgr.ptr<cv::Vec3b>(box.y + y) + box.x;
-    float* lg = live_grey_.ptr<float>(y);
-    float* ig = ibr_grey_.ptr<float>(y);
+    float* lg = live_grey.ptr<float>(y);
+    float* ig = ibr_grey.ptr<float>(y);
     for (int x = 0; x < box.width; ++x) {
       lg[x] = 0.114f * live[x][0] + 0.587f * live[x][1] + 0.299f * live[x][2];
       ig[x] = 0.114f * ibr[x][0] + 0.587f * ibr[x][1] + 0.299f * ibr[x][2];
     }
   }
-  const cv::Size window(9, 9);
-  cv::boxFilter(live_grey_, mean_live_, CV_32F, window);
-  cv::boxFilter(ibr_grey_, mean_ibr_, CV_32F, window);
-  cv::multiply(live_grey_, live_grey_, product_);
-  cv::boxFilter(product_, mean_ll_, CV_32F, window);
-  cv::multiply(ibr_grey_, ibr_grey_, product_);
-  cv::boxFilter(product_, mean_ii_, CV_32F, window);
-  cv::multiply(live_grey_, ibr_grey_, product_);
-  cv::boxFilter(product_, mean_li_, CV_32F, window);
+  constexpr int kWindowRadius = 4;  // 9x9
+  box_filter_.apply(live_grey, mean_live, kWindowRadius, true);
+  box_filter_.apply(ibr_grey, mean_ibr, kWindowRadius, true);
+  cv::multiply(live_grey, live_grey, product);
+  box_filter_.apply(product, mean_ll, kWindowRadius, true);
+  cv::multiply(ibr_grey, ibr_grey, product);
+  box_filter_.apply(product, mean_ii, kWindowRadius, true);
+  cv::multiply(live_grey, ibr_grey, product);
+  box_filter_.apply(product, mean_li, kWindowRadius, true);
   size_t changed = 0;
   constexpr float kMinVariance = 16.0f;  // (4 grey levels)^2
   for (int y = 0; y < box.height; ++y) {
     const uint8_t* ring = ring_.ptr<uint8_t>(box.y + y) + box.x;
-    const float *ml = mean_live_.ptr<float>(y), *mi = mean_ibr_.ptr<float>(y), *ll = mean_ll_.ptr<float>(y),
-                *ii = mean_ii_.ptr<float>(y), *li = mean_li_.ptr<float>(y);
+    const float *ml = mean_live.ptr<float>(y), *mi = mean_ibr.ptr<float>(y), *ll = mean_ll.ptr<float>(y),
+                *ii = mean_ii.ptr<float>(y), *li = mean_li.ptr<float>(y);
     for (int x = 0; x < box.width; ++x) {
       if (!ring[x]) continue;
       const float var_l = ll[x] - ml[x] * ml[x], var_i = ii[x] - mi[x] * mi[x];

@@ -9,6 +9,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "algo/core/box_filter.h"
 #include "algo/core/camera_intrinsics.h"
 #include "algo/core/pose.h"
 #include "algo/model/textured_model.h"
@@ -60,7 +61,8 @@ class RoiCompositor {
   int blur_radius_ = 8;
   bool empty_ = true;
   cv::Mat mask_, dilated_, alpha_, outer_, ring_;
-  cv::Mat live_grey_, ibr_grey_, product_, mean_live_, mean_ibr_, mean_ll_, mean_ii_, mean_li_;  // structure_change
+  cv::Mat live_grey_, ibr_grey_, product_, mean_live_, mean_ibr_, mean_ll_, mean_ii_, mean_li_;  // structure_change (frame-sized)
+  BoxFilter box_filter_;
   cv::Rect roi_bounds_, blend_bounds_, ring_bounds_;
   cv::Mat blur_kernel_, ring_kernel_;  // square structuring elements, rebuilt when their size changes
   int ring_kernel_radius_ = -1;
