@@ -4,6 +4,12 @@
 // settings only checked at run time, an image-folder output without a size limit, and the
 // docs/daemon.md recipe run as written. Each drives the daemon only through its socket or
 // diminishctl.
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -292,9 +298,42 @@ TEST(DaemonRecipe, TheDocumentedRecipeEndsWithADiminishedSnapshot) {
   // Run from the source tree like the reader, with this build's binaries.
   block = std::regex_replace(block, std::regex("build/bin/"), DIMINISH_BIN_DIR "/");
   TempDir dir;
-  std::ofstream(dir.path() + "/recipe.sh") << "set -e\n" << block;
+  // Traced (set -x), so that a failure says which step it stopped at, in its own process group,
+  // which is killed whole (the daemon included) when it runs past 300 s: well within CTest's
+  // timeout, so that this test reports what it saw instead of being killed silently (once in CI,
+  // 2026-12-22, it ran past 600 s and left its daemon running).
+  std::ofstream(dir.path() + "/recipe.sh") << "set -ex\n" << block;
+  const std::string trace = dir.path() + "/recipe.out";
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    setpgid(0, 0);
+    const int out = ::open(trace.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(out, 1);
+    dup2(out, 2);
+    if (chdir(DIMINISH_SOURCE_DIR) != 0) _exit(126);
+    execl("/bin/bash", "bash", (dir.path() + "/recipe.sh").c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  setpgid(pid, pid);
+  int status = 0, rc = -1;
+  const auto deadline = std::chrono::steady_clock::now() + 300s;
+  while (waitpid(pid, &status, WNOHANG) == 0) {
+    if (std::chrono::steady_clock::now() > deadline) {
+      std::string stuck;
+      shell(DIMINISH_BIN_DIR "/diminishctl --socket /tmp/dm/ctl.sock status --json", stuck);
+      std::ofstream(trace, std::ios::app) << "\n--- still running after 300 s; status:\n" << stuck << "\n";
+      kill(-pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      status = -1;
+      break;
+    }
+    std::this_thread::sleep_for(100ms);
+  }
+  if (status != -1 && WIFEXITED(status)) rc = WEXITSTATUS(status);
+  kill(-pid, SIGKILL);  // whatever the recipe left running: its daemon, when a step failed
   std::string output;
-  const int rc = shell("cd " DIMINISH_SOURCE_DIR " && timeout 600 bash " + shellQuote(dir.path() + "/recipe.sh"), output);
+  shell("cat " + shellQuote(trace), output);
   std::string log;
   shell("cat /tmp/dm.log", log);
   ASSERT_EQ(rc, 0) << output << "\n--- daemon log:\n" << log;
