@@ -337,10 +337,13 @@ bool PnpRansac::solve(const std::vector<cv::Point3f>& object, const std::vector<
     const double miss = 1 - std::pow(double(count) / double(n), kSample);
     if (miss <= std::numeric_limits<double>::min()) {
       wanted = done;
-    } else {
-      const double needed = std::log(1 - options.confidence) / std::log(miss);
-      if (needed < double(wanted)) wanted = std::max(done, int(std::ceil(needed)));
+      return;
     }
+    // No inlier (a prediction that is far off) gives log(miss) = 0: nothing to learn, keep the maximum.
+    const double denominator = std::log(miss);
+    if (!(denominator < 0)) return;
+    const double needed = std::log(1 - options.confidence) / denominator;
+    if (std::isfinite(needed) && needed < double(wanted)) wanted = std::max(done, int(std::ceil(needed)));
   };
   if (guess) keep(*guess, countInliers(object, image, k, *guess, threshold2, nullptr), 0);  // competes with the samples
   for (int iteration = 0; iteration < wanted; ++iteration) {

@@ -137,6 +137,23 @@ TEST(PnpRansac, APredictionThatHoldsIsKept) {
   EXPECT_LT(degreesBetween(found, truth), 1e-3);
 }
 
+TEST(PnpRansac, APredictionWithNoInlierIsOutvotedBySamples) {
+  // Found by UBSan in the daemon: a prediction with no inlier made the iteration count -inf.
+  std::mt19937 rng(9);
+  const WorldToCamera truth = somePose(rng);
+  const std::vector<cv::Point3f> object = points(rng, 50, false);
+  std::vector<cv::Point2f> image;
+  for (const auto& x : object) image.push_back(project(truth, x));
+  WorldToCamera far_off = truth;
+  far_off.translation += Eigen::Vector3d(3, 0, 0);
+  PnpRansac ransac;
+  WorldToCamera found;
+  std::vector<int> inliers;
+  ASSERT_TRUE(ransac.solve(object, image, kCamera, PnpRansacOptions{}, &far_off, found, inliers));
+  EXPECT_EQ(inliers.size(), object.size());
+  EXPECT_LT(degreesBetween(found, truth), 1e-3);
+}
+
 TEST(PnpRansac, RefusesDegenerateInput) {
   Epnp epnp;
   WorldToCamera pose;
