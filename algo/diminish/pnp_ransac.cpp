@@ -64,32 +64,26 @@ void betasApprox1(const L6x10& l, const Vec6& rho, double betas[4]) {
   betas[0] = std::sqrt(s * b[0]);
   for (int i = 1; i < 4; ++i) betas[i] = betas[0] > 0 ? s * b[i] / betas[0] : 0;
 }
+// beta1 and beta2 from b11, b12 and b22 (N = 2 and 3): the square roots, b11's sign taken as the
+// sign of the whole, and b12's sign given to beta1.
+void firstTwoBetas(double b11, double b12, double b22, double betas[4]) {
+  const double s = b11 < 0 ? -1 : 1;
+  betas[0] = std::sqrt(s * b11);
+  betas[1] = s * b22 > 0 ? std::sqrt(s * b22) : 0;
+  if (b12 < 0) betas[0] = -betas[0];
+}
 void betasApprox2(const L6x10& l, const Vec6& rho, double betas[4]) {
   Eigen::Matrix<double, 6, 3> a;
   a << l.col(0), l.col(1), l.col(2);
   const Eigen::Vector3d b = leastSquares<3>(a, rho);
-  if (b[0] < 0) {
-    betas[0] = std::sqrt(-b[0]);
-    betas[1] = b[2] < 0 ? std::sqrt(-b[2]) : 0;
-  } else {
-    betas[0] = std::sqrt(b[0]);
-    betas[1] = b[2] > 0 ? std::sqrt(b[2]) : 0;
-  }
-  if (b[1] < 0) betas[0] = -betas[0];
+  firstTwoBetas(b[0], b[1], b[2], betas);
   betas[2] = betas[3] = 0;
 }
 void betasApprox3(const L6x10& l, const Vec6& rho, double betas[4]) {
   Eigen::Matrix<double, 6, 5> a;
   a << l.col(0), l.col(1), l.col(2), l.col(3), l.col(4);
   const Eigen::Matrix<double, 5, 1> b = leastSquares<5>(a, rho);
-  if (b[0] < 0) {
-    betas[0] = std::sqrt(-b[0]);
-    betas[1] = b[2] < 0 ? std::sqrt(-b[2]) : 0;
-  } else {
-    betas[0] = std::sqrt(b[0]);
-    betas[1] = b[2] > 0 ? std::sqrt(b[2]) : 0;
-  }
-  if (b[1] < 0) betas[0] = -betas[0];
+  firstTwoBetas(b[0], b[1], b[2], betas);
   betas[2] = betas[0] != 0 ? b[3] / betas[0] : 0;
   betas[3] = 0;
 }

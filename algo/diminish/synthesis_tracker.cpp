@@ -7,7 +7,6 @@
 
 #include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "algo/diminish/mesh_depth.h"
