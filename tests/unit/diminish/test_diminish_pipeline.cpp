@@ -13,7 +13,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "algo/capture/capture_session.h"
 #include "algo/capture/offline_build.h"
 #include "algo/diminish/diminish_pipeline.h"
 #include "algo/diminish/roi.h"
@@ -63,16 +62,7 @@ const HeldOut& heldOut() {
       return h;
     }
     h.camera = video.intrinsics;
-    CaptureSession session(video.intrinsics, CaptureOptions{});
-    for (int i = 0; i < kCaptureEnd; ++i) {
-      ImageFrame f;
-      f.image = video.frames[size_t(i)];
-      f.sequence = uint64_t(i);
-      f.timestamp_ns = i * kFrameIntervalNs;
-      session.feed(f);
-    }
-    session.finish();
-    h.model = std::make_shared<const TexturedModel>(session.model());
+    h.model = std::make_shared<const TexturedModel>(captureCubeFrames(video, kCaptureEnd));
     for (size_t i = kCaptureEnd; i < video.frames.size(); ++i) h.clean.push_back(video.frames[i]);
     // A clean pass gives the poses the box is pasted with, and the surface it stands on.
     DiminishPipeline clean(h.model, h.camera, DiminishOptions{}, RenderSettings{});

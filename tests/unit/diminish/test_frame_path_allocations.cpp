@@ -18,7 +18,6 @@
 
 #include <gtest/gtest.h>
 
-#include "algo/capture/capture_session.h"
 #include "algo/diminish/diminish_pipeline.h"
 #include "config/option_mapping.h"
 #include "config/settings.h"
@@ -50,16 +49,7 @@ TEST(FramePath, AllocationsOverAHundredTrackedFramesStayWithinTheirBound) {
   const CubeVideo video = loadCubeVideo();
   if (!video.why_not.empty()) GTEST_SKIP() << video.why_not;
   if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
-  CaptureSession session(video.intrinsics, CaptureOptions{});
-  for (int i = 0; i < kCaptureEnd; ++i) {
-    ImageFrame f;
-    f.image = video.frames[size_t(i)];
-    f.sequence = uint64_t(i);
-    f.timestamp_ns = i * kFrameIntervalNs;
-    session.feed(f);
-  }
-  session.finish();
-  const auto model = std::make_shared<const TexturedModel>(session.model());
+  const auto model = std::make_shared<const TexturedModel>(captureCubeFrames(video, kCaptureEnd));
   std::vector<cv::Mat> frames(video.frames.begin() + kCaptureEnd, video.frames.end());
   ASSERT_GT(frames.size(), 10u);
 

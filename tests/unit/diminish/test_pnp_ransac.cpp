@@ -34,6 +34,12 @@ cv::Point2f project(const WorldToCamera& pose, const cv::Point3f& x) {
   return {float(kCamera(0, 0) * c.x() / c.z() + kCamera(0, 2)), float(kCamera(1, 1) * c.y() / c.z() + kCamera(1, 2))};
 }
 
+std::vector<cv::Point2f> projectAll(const WorldToCamera& pose, const std::vector<cv::Point3f>& object) {
+  std::vector<cv::Point2f> image;
+  for (const auto& x : object) image.push_back(project(pose, x));
+  return image;
+}
+
 double degreesBetween(const WorldToCamera& a, const WorldToCamera& b) {
   return Eigen::AngleAxisd(a.rotation * b.rotation.transpose()).angle() * 180 / M_PI;
 }
@@ -54,8 +60,7 @@ TEST(Epnp, RecoversThePoseFromExactProjections) {
     for (size_t n : {5u, 6u, 20u, 300u}) {
       const WorldToCamera truth = somePose(rng);
       const std::vector<cv::Point3f> object = points(rng, n, planar);
-      std::vector<cv::Point2f> image;
-      for (const auto& x : object) image.push_back(project(truth, x));
+      const std::vector<cv::Point2f> image = projectAll(truth, object);
       WorldToCamera found;
       ASSERT_TRUE(epnp.solve(object, image, kCamera, found)) << n << (planar ? " planar" : "");
       EXPECT_LT(degreesBetween(found, truth), 1e-3) << n << (planar ? " planar" : "");
@@ -122,18 +127,22 @@ TEST(PnpRansac, FindsThePoseAndItsInliersAmongOutliers) {
 }
 
 TEST(PnpRansac, APredictionThatHoldsIsKept) {
+  // 90% outliers and one sample: a sample is all inliers once in 10^5 draws, so only the
+  // prediction can give the pose.
   std::mt19937 rng(5);
+  std::uniform_real_distribution<float> anywhere(0, 640);
   const WorldToCamera truth = somePose(rng);
-  const std::vector<cv::Point3f> object = points(rng, 50, false);
-  std::vector<cv::Point2f> image;
-  for (const auto& x : object) image.push_back(project(truth, x));
+  const std::vector<cv::Point3f> object = points(rng, 500, false);
+  std::vector<cv::Point2f> image = projectAll(truth, object);
+  for (size_t i = 50; i < image.size(); ++i) image[i] = {anywhere(rng), anywhere(rng)};
   PnpRansac ransac;
   PnpRansacOptions options;
   options.max_iterations = 1;
   WorldToCamera found;
   std::vector<int> inliers;
   ASSERT_TRUE(ransac.solve(object, image, kCamera, options, &truth, found, inliers));
-  EXPECT_EQ(inliers.size(), object.size());
+  EXPECT_GE(inliers.size(), 50u);
+  EXPECT_LE(inliers.size(), 55u);  // an outlier may land within 8 px by chance
   EXPECT_LT(degreesBetween(found, truth), 1e-3);
 }
 
@@ -142,8 +151,7 @@ TEST(PnpRansac, APredictionWithNoInlierIsOutvotedBySamples) {
   std::mt19937 rng(9);
   const WorldToCamera truth = somePose(rng);
   const std::vector<cv::Point3f> object = points(rng, 50, false);
-  std::vector<cv::Point2f> image;
-  for (const auto& x : object) image.push_back(project(truth, x));
+  const std::vector<cv::Point2f> image = projectAll(truth, object);
   WorldToCamera far_off = truth;
   far_off.translation += Eigen::Vector3d(3, 0, 0);
   PnpRansac ransac;

@@ -149,6 +149,20 @@ inline eval::Similarity alignPoses(const std::vector<WorldToCamera>& from, const
   return s;
 }
 
+// The model CaptureSession builds from the cube video's frames [0, end), fed at 30 Hz.
+inline TexturedModel captureCubeFrames(const CubeVideo& video, int end) {
+  CaptureSession session(video.intrinsics, CaptureOptions{});
+  for (int i = 0; i < end && i < int(video.frames.size()); ++i) {
+    ImageFrame f;
+    f.image = video.frames[size_t(i)];
+    f.sequence = uint64_t(i);
+    f.timestamp_ns = i * kFrameIntervalNs;
+    session.feed(f);
+  }
+  session.finish();
+  return session.model();
+}
+
 inline const CubeModel& cubeModel() {
   static CubeModel built = [] {
     CubeModel m;
