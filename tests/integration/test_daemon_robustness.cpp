@@ -367,6 +367,27 @@ TEST(DaemonRecipe, WaitWaitsForTheDaemonToComeUp) {
       << timed_out;
 }
 
+// Found in CI: `wait idle` returned while the daemon was still opening its camera, and the
+// recipe's `capture start` right after it was refused ("no camera: not open yet"). `wait idle`
+// now also waits for the camera: with none to open it times out and says why.
+TEST(DaemonRecipe, WaitIdleWaitsForTheCameraToo) {
+  if (!fs::is_directory(kCube)) GTEST_SKIP() << "no " << kCube;  // for the model
+  TempDir dir;
+  makeCubeModel(dir);
+  const std::string socket = dir.path() + "/ctl.sock";
+  DaemonProcess daemon(settingsFor(dir, dir.path() + "/no-such-camera"), dir.path() + "/daemon.log");
+  ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["state"] == "idle"; }, 60s)) << daemon.log();
+  std::string output;
+  EXPECT_EQ(shell(DIMINISH_BIN_DIR "/diminishctl --socket " + shellQuote(socket) + " wait idle --timeout 2", output), 3)
+      << output << daemon.log();
+  EXPECT_NE(output.find("the camera not open"), std::string::npos) << output;
+  // A state that needs no camera is still reached: a loaded model is ready.
+  ASSERT_EQ(ctl(socket, "model load cube").rc, 0) << daemon.log();
+  EXPECT_EQ(shell(DIMINISH_BIN_DIR "/diminishctl --socket " + shellQuote(socket) + " wait ready --timeout 30", output), 0)
+      << output << daemon.log();
+  EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
+}
+
 // Found by the soak: after `diminish off` and `on`, status said "starting" for as long as the
 // pipeline stayed in the state it had before (tracking), because only changes were reported and the
 // daemon forgets the state when it leaves diminishing. The state is reported again on coming back.

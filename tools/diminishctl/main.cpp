@@ -150,6 +150,9 @@ std::vector<double> numbers(const std::string& text, size_t count, const std::st
 
 // `wait`: connects as soon as the daemon is up (a missing or stale socket is waited for, not an
 // error), then polls status until the state is one of `states` ("ended": the source has ended).
+// The states in which the daemon works on camera frames count only once the camera is open: the
+// daemon opens it in the background after it comes up, and a capture started before that is
+// refused ("no camera: not open yet"), so `wait idle` means "ready to capture".
 int waitFor(const std::string& socket_path, const std::string& states, double timeout_s, bool as_json) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(int64_t(timeout_s * 1000));
   const auto left_s = [&] {
@@ -163,9 +166,11 @@ int waitFor(const std::string& socket_path, const std::string& states, double ti
       throw Failure{2, "wait: unknown state '" + s + "' (idle, capturing, building, ready, diminishing, calibrating, ended)"};
     wanted.push_back(s);
   }
+  static const std::set<std::string> with_camera = {"idle", "capturing", "diminishing", "calibrating"};
   std::optional<Connection> connection;
   bool said_waiting = false;
   std::string state = "not up";
+  bool camera_not_open = false;  // in the last status
   while (true) {
     try {
       if (!connection) connection.emplace(socket_path, left_s());
@@ -173,8 +178,11 @@ int waitFor(const std::string& socket_path, const std::string& states, double ti
       const json& data = reply["data"];
       state = data.value("state", "");
       const bool ended = data.contains("source") && data["source"].value("ended", false);
+      const bool camera_open = data.contains("source") && data["source"].value("open", false);
+      const bool waiting_for_camera = !camera_open && with_camera.count(state);
+      camera_not_open = !camera_open;
       for (const std::string& w : wanted) {
-        if (w == state || (w == "ended" && ended)) {
+        if ((w == state && !waiting_for_camera) || (w == "ended" && ended)) {
           if (as_json) std::cout << data.dump(2) << "\n";
           else std::cout << w << "\n";
           return 0;
@@ -187,7 +195,8 @@ int waitFor(const std::string& socket_path, const std::string& states, double ti
       said_waiting = true;
     }
     if (std::chrono::steady_clock::now() > deadline) {
-      std::cerr << "diminishctl: timed out after " << timeout_s << " s waiting for " << states << " (state: " << state << ")\n";
+      std::cerr << "diminishctl: timed out after " << timeout_s << " s waiting for " << states << " (state: " << state
+                << (camera_not_open ? ", the camera not open" : "") << ")\n";
       return 3;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
@@ -303,7 +312,8 @@ int main(int argc, char** argv) {
   CLI::App* wait = app.add_subcommand("wait", "Wait for the daemon to come up and reach one of these states (polls status)");
   wait->add_option("states", wait_states,
                    "State or comma-separated states (idle, capturing, building, ready, diminishing, calibrating), or 'ended': "
-                   "the replayed source has played its last frame")
+                   "the replayed source has played its last frame. idle, capturing, diminishing and calibrating also wait "
+                   "for the camera to be open")
       ->required();
   wait->callback([&request] { request = {{"cmd", "status"}}; });
 
