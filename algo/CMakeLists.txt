@@ -6,6 +6,7 @@ add_library(diminish_algo STATIC
   core/frame_range.cpp
   core/allocator_tuning.cpp
   core/box_filter.cpp
+  core/background_job.cpp
   model/triangle_fans.cpp
   model/image_codec.cpp
   model/model_schema.cpp

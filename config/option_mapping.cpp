@@ -50,6 +50,7 @@ DiminishOptions diminishOptionsFrom(const Settings& settings) {
   o.blur_radius = c.blur_radius_px;
   o.tracking_downscale = c.tracking_downscale;
   o.background_photometric = c.background_photometric;
+  o.background_tracking_reference = c.background_tracking_reference;
   o.render_downscale = c.render_downscale;
   o.stale_fraction = c.stale_fraction;
   o.stale_margin = c.stale_margin;

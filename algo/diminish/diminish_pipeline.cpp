@@ -1,15 +1,14 @@
 #include "algo/diminish/diminish_pipeline.h"
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
-#include <mutex>
 #include <stdexcept>
-#include <thread>
 #include <utility>
 
 #include <opencv2/imgproc.hpp>
 
+#include "algo/core/background_job.h"
 #include "algo/diminish/roi.h"
 #include "algo/diminish/scene_up.h"
 
@@ -64,60 +63,31 @@ const TexturedModel& checkedModel(const std::shared_ptr<const TexturedModel>& mo
 class DiminishPipeline::PhotometricWorker {
  public:
   PhotometricWorker(PhotometricRegistration& registration, const CameraIntrinsics& view)
-      : registration_(registration), view_(view) {
-    thread_ = std::thread([this] { loop(); });
-  }
-  ~PhotometricWorker() {
-    {
-      std::lock_guard lock(mutex_);
-      quit_ = true;
-    }
-    wake_.notify_one();
-    thread_.join();
-  }
-  PhotometricWorker(const PhotometricWorker&) = delete;
-  PhotometricWorker& operator=(const PhotometricWorker&) = delete;
+      : registration_(registration), view_(view), job_([this] { update(); }) {}
 
   // Only while idle (after finish()).
   void start(const cv::Mat& live, const IbrFrame& ibr, const cv::Mat& mask, const WorldToCamera& pose) {
-    std::lock_guard lock(mutex_);
     live.copyTo(live_);
     ibr.colour.copyTo(ibr_);
     ibr.depth.copyTo(depth_);
     mask.copyTo(mask_);
     pose_ = pose;
-    pending_ = true;
-    wake_.notify_one();
+    job_.start();
   }
   // Waits until idle; true when an update finished since the last call.
   bool finish() {
-    std::unique_lock lock(mutex_);
-    done_.wait(lock, [this] { return !pending_ && !busy_; });
+    job_.wait();
     return std::exchange(ratios_new_, false);
   }
-  double lastUpdateMs() {
-    std::lock_guard lock(mutex_);
-    return update_ms_;
-  }
+  // The last finished update's time (does not wait).
+  double lastUpdateMs() const { return update_ms_.load(std::memory_order_relaxed); }
 
  private:
-  void loop() {
-    std::unique_lock lock(mutex_);
-    while (true) {
-      wake_.wait(lock, [this] { return pending_ || quit_; });
-      if (quit_) return;
-      pending_ = false;
-      busy_ = true;
-      lock.unlock();
-      const Clock::time_point begin = Clock::now();
-      registration_.update(live_, ibr_, depth_, mask_, pose_, view_);
-      const double ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
-      lock.lock();
-      update_ms_ = ms;
-      busy_ = false;
-      ratios_new_ = true;
-      done_.notify_all();
-    }
+  void update() {
+    const Clock::time_point begin = Clock::now();
+    registration_.update(live_, ibr_, depth_, mask_, pose_, view_);
+    update_ms_.store(std::chrono::duration<double, std::milli>(Clock::now() - begin).count(), std::memory_order_relaxed);
+    ratios_new_ = true;
   }
 
   PhotometricRegistration& registration_;
@@ -125,11 +95,9 @@ class DiminishPipeline::PhotometricWorker {
   // Its inputs (copies: the loop goes on with its own buffers).
   cv::Mat live_, ibr_, depth_, mask_;
   WorldToCamera pose_;
-  std::mutex mutex_;
-  std::condition_variable wake_, done_;
-  double update_ms_ = 0;
-  bool pending_ = false, busy_ = false, quit_ = false, ratios_new_ = false;
-  std::thread thread_;
+  std::atomic<double> update_ms_{0};
+  bool ratios_new_ = false;  // read after finish() only
+  BackgroundJob job_;  // last: stopped before what it uses goes
 };
 
 DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, const CameraIntrinsics& camera,
@@ -170,6 +138,8 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   if (view_.width % r || view_.height % r) throw std::invalid_argument("diminish: the image size must be divisible by render_downscale");
   render_view_ = r == 1 ? view_ : view_.resized(view_.width / r, view_.height / r);
   if (options.background_photometric) worker_ = std::make_unique<PhotometricWorker>(photometric_, view_);
+  if (options.background_tracking_reference)
+    reference_job_ = std::make_unique<BackgroundJob>([this] { prepareTrackingReference(); });
   stale_samples_.reserve(size_t(std::max(1, options_.stale_frames)));
   restartStaleCheck();
 }
@@ -180,7 +150,7 @@ void DiminishPipeline::restartStaleCheck() {
   stale_bound_ = options_.stale_ceiling;
 }
 
-DiminishPipeline::~DiminishPipeline() = default;  // worker_, declared last, stops first
+DiminishPipeline::~DiminishPipeline() = default;  // the workers, declared last, stop first
 
 void DiminishPipeline::startPhotometric() {
   if (!worker_) {
@@ -212,6 +182,7 @@ std::optional<CylinderRoi> DiminishPipeline::placeRoi(cv::Point2f pixel, double 
 
 void DiminishPipeline::reset() {
   finishPhotometric();
+  waitTrackingReference();
   have_pose_ = false;
   state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
   ibr_.frame = -1;
@@ -223,6 +194,7 @@ void DiminishPipeline::reset() {
 
 void DiminishPipeline::setEnabled(bool enabled) {
   if (enabled == enabled_) return;
+  waitTrackingReference();
   enabled_ = enabled;
   have_pose_ = false;
   ibr_.frame = -1;
@@ -233,6 +205,7 @@ void DiminishPipeline::setEnabled(bool enabled) {
 
 void DiminishPipeline::renderAt(const WorldToCamera& pose) {
   finishPhotometric();  // the last frame's ratios are drawn with this one; ibr_ is ours again
+  waitTrackingReference();
   if (options_.render_downscale == 1) {
     renderer_.render(pose, view_, ibr_);
     return;
@@ -246,20 +219,42 @@ void DiminishPipeline::renderAt(const WorldToCamera& pose) {
   ibr_.intrinsics = view_;
 }
 
-bool DiminishPipeline::trackFrom(const IbrFrame& reference, TrackingResult& result) {
-  if (options_.tracking_downscale == 1) {
-    result = tracker_.track(reference.colour, reference.depth, reference.intrinsics, reference.pose, previous_exclude_,
-                            live_grey_, view_);
-    return result.ok;
-  }
+void DiminishPipeline::prepareTrackingReference() {
+  // From what the renderer drew when that is already at the tracking scale or closer to it than
+  // the upscaled image (render_downscale 2 and tracking at half size: the same image, no resize).
+  const bool from_small = options_.render_downscale > 1 && options_.tracking_downscale >= options_.render_downscale;
+  const IbrFrame& drawn = from_small ? ibr_small_ : ibr_;
   const cv::Size size(track_view_.width, track_view_.height);
-  cv::resize(reference.colour, track_colour_, size, 0, 0, cv::INTER_AREA);
-  cv::resize(reference.depth, track_depth_, size, 0, 0, cv::INTER_NEAREST);  // never a depth between two surfaces
-  if (previous_exclude_.empty())
-    track_exclude_.release();
-  else
+  const cv::Mat* colour = &drawn.colour;
+  const cv::Mat* depth = &drawn.depth;
+  if (drawn.colour.size() != size) {
+    cv::resize(drawn.colour, track_colour_, size, 0, 0, cv::INTER_AREA);
+    cv::resize(drawn.depth, track_depth_, size, 0, 0, cv::INTER_NEAREST);  // never a depth between two surfaces
+    colour = &track_colour_;
+    depth = &track_depth_;
+  }
+  const cv::Mat* exclude = &previous_exclude_;
+  if (!previous_exclude_.empty() && previous_exclude_.size() != size) {
     cv::resize(previous_exclude_, track_exclude_, size, 0, 0, cv::INTER_AREA);  // any ROI pixel excludes
-  result = tracker_.track(track_colour_, track_depth_, track_view_, reference.pose, track_exclude_, live_grey_, view_);
+    exclude = &track_exclude_;
+  }
+  tracker_.prepareReference(*colour, *depth, track_view_, drawn.pose, *exclude);
+}
+
+void DiminishPipeline::startTrackingReference() {
+  if (reference_job_)
+    reference_job_->start();
+  else
+    prepareTrackingReference();
+}
+
+void DiminishPipeline::waitTrackingReference() {
+  if (reference_job_) reference_job_->wait();
+}
+
+bool DiminishPipeline::track(TrackingResult& result) {
+  waitTrackingReference();
+  result = tracker_.trackPrepared(live_grey_, view_);
   return result.ok;
 }
 
@@ -298,8 +293,9 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   }
 
   // Geometric registration (4.1): track by synthesis from the last IBR image, else relocalize.
-  bool tracked = have_pose_ && ibr_.valid() && trackFrom(ibr_, result.tracking);
+  bool tracked = have_pose_ && ibr_.valid() && track(result.tracking);
   result.times.tracking = msSince(mark);
+  if (have_pose_ && ibr_.valid()) result.times.tracking_reference = tracker_.lastTimes().reference_ms;
   // A track that only just passes the gate after a large jump (a still far from the last one)
   // may have latched onto the wrong place: on dino one was 4.3 deg off with 32 of 39 corners. Such
   // a frame is relocalized as well, and a relocalized pose wins. Video moves too little between
@@ -340,6 +336,7 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
 
   compositor_.buildMask(rois_, pose_, view_);
   compositor_.mask().copyTo(previous_exclude_);
+  startTrackingReference();  // for the next frame; it reads ibr_ and previous_exclude_, as the rest of this frame does
   // A relocalized frame joins the next relocalizations as one more keyframe (stills: the next
   // view is one step from it and may be several from the model's keyframes), at the model's depth
   // drawn at its pose, without the features on the object.

@@ -17,6 +17,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "algo/core/background_job.h"
 #include "algo/core/camera_intrinsics.h"
 #include "algo/core/image_frame.h"
 #include "algo/diminish/compositor.h"
@@ -56,6 +57,11 @@ struct DiminishOptions {
   // The colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted
   // and tracked (they are drawn from frame t+1 on either way); off: in line, after the composite.
   bool background_photometric = true;
+  // Tracking frame t+1 starts from the IBR image drawn for frame t (its corners lifted to 3D, its
+  // pyramid: SynthesisTracker::prepareReference). That part needs no live frame, so it runs on a
+  // worker thread while frame t's mask, stale check and composite go on, and frame t+1 only
+  // tracks; off: in line, right after frame t's mask.
+  bool background_tracking_reference = true;
   // A relocalized frame joins the next relocalizations as one more keyframe
   // (Relocalizer::rememberRegisteredFrame): stills far from the model's keyframes chain from the
   // last view found.
@@ -79,6 +85,7 @@ struct DiminishStageTimes {  // milliseconds, this frame
   double undistort = 0, tracking = 0, relocalization = 0, render = 0, mask = 0, composite = 0;
   double photometric = 0;             // on the frame path: the update in line, or handing it to the worker
   double photometric_background = 0;  // the worker's last update (off the frame path), when it runs
+  double tracking_reference = 0;      // preparing the tracking reference this frame tracked from (on the worker when background)
   double total = 0;
 };
 
@@ -136,8 +143,14 @@ class DiminishPipeline {
   const Relocalizer& relocalizer() const { return relocalizer_; }
 
  private:
-  bool trackFrom(const IbrFrame& reference, TrackingResult& result);
+  // Tracks this frame from the reference prepared after the last render.
+  bool track(TrackingResult& result);
   void renderAt(const WorldToCamera& pose);
+  // The next frame's tracking reference from the IBR just drawn and the ROI mask at its pose:
+  // started on the reference worker (background_tracking_reference), else made in line.
+  void startTrackingReference();
+  void prepareTrackingReference();  // the work itself
+  void waitTrackingReference();     // before anything writes what it reads
   // The photometric worker (background_photometric): start() hands it this frame's images,
   // finish() waits for it and gives the renderer the new ratios; in line without a worker.
   void startPhotometric();
@@ -162,7 +175,7 @@ class DiminishPipeline {
   IbrFrame ibr_;
   cv::Mat previous_exclude_;  // the ROI mask at the pose the IBR was drawn at
   cv::Mat undistorted_, live_bgr_, live_grey_;
-  cv::Mat track_colour_, track_depth_, track_exclude_;  // the IBR and ROI mask at the tracking scale
+  cv::Mat track_colour_, track_depth_, track_exclude_;  // the IBR and ROI mask at the tracking scale, when resized
   CameraIntrinsics track_view_, render_view_;
   IbrFrame ibr_small_;  // render_downscale > 1: what the renderer drew
 
@@ -171,7 +184,9 @@ class DiminishPipeline {
   double stale_bound_ = 0;             // learned from them (stale_ceiling until they are in)
   void restartStaleCheck();
   bool enabled_ = true;
-  std::unique_ptr<PhotometricWorker> worker_;  // last: stopped before what it uses goes
+  // Last: stopped before what they use goes.
+  std::unique_ptr<BackgroundJob> reference_job_;
+  std::unique_ptr<PhotometricWorker> worker_;
 };
 
 }  // namespace diminish

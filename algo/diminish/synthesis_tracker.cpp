@@ -269,24 +269,87 @@ TrackingResult SynthesisTracker::track(const cv::Mat& ibr_colour, const cv::Mat&
                                        const CameraIntrinsics& ibr_view, const WorldToCamera& previous_pose,
                                        const cv::Mat& exclude, const cv::Mat& live_grey,
                                        const CameraIntrinsics& live_view) {
-  TrackingResult result;
-  result.pose = previous_pose;
+  prepareReference(ibr_colour, ibr_depth, ibr_view, previous_pose, exclude);
+  return trackPrepared(live_grey, live_view);
+}
+
+void SynthesisTracker::prepareReference(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth,
+                                        const CameraIntrinsics& ibr_view, const WorldToCamera& previous_pose,
+                                        const cv::Mat& exclude) {
+  const auto begin = std::chrono::steady_clock::now();
+  auto clock = begin;
+  reference_ = {};
+  reference_.pose = previous_pose;
+  reference_times_ = {};
   corners_.clear();
+  lifted_.clear();
   tracked_.clear();
-  times_ = {};
+  reference_.failure = [&]() -> const char* {
+    // ---- Input checks: each names what is wrong ----
+    if (ibr_colour.empty() || ibr_colour.type() != CV_8UC4) return "IBR colour is not a CV_8UC4 (BGRA) image";
+    if (ibr_depth.type() != CV_32F || ibr_depth.size() != ibr_colour.size())
+      return "IBR depth is not CV_32F of the IBR colour's size";
+    if (ibr_view.width != ibr_colour.cols || ibr_view.height != ibr_colour.rows)
+      return "IBR view intrinsics do not match the IBR image size";
+    if (ibr_view.hasDistortion()) return "IBR and live views must be pinhole (undistort the live frame first)";
+    if (!exclude.empty() && (exclude.type() != CV_8UC1 || exclude.size() != ibr_colour.size()))
+      return "exclude mask is not CV_8U of the IBR image's size";
+    return nullptr;
+  }();
+  reference_.ready = true;  // failed or not: the next frame reports it
+  if (reference_.failure) return;
+  reference_.size = ibr_colour.size();
+
+  // ---- Feature extraction in the IBR image, back-projection through its depth map ----
+  cv::cvtColor(ibr_colour, ibr_grey_, cv::COLOR_BGRA2GRAY);
+  buildCornerMask(ibr_colour, ibr_depth, exclude);
+  reference_times_.prepare_ms = msSince(clock);
+  harris_.detect(ibr_grey_, corner_mask_, options_.max_corners, options_.corner_quality, options_.corner_min_distance,
+                 tracked_);
+  if (!tracked_.empty())
+    cv::cornerSubPix(ibr_grey_, tracked_, cv::Size(4, 4), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01));
+  const CameraToWorld camera_to_world = previous_pose.inverse();
+  for (const cv::Point2f& p : tracked_) {
+    // Sub-pixel refinement can move a corner by a few pixels: into the ROI's margin or off the
+    // coverage, where it must not be used.
+    const int x = int(std::lround(p.x)), y = int(std::lround(p.y));
+    if (x < 0 || y < 0 || x >= corner_mask_.cols || y >= corner_mask_.rows || !corner_mask_.at<uchar>(y, x)) continue;
+    const float z = surfaceDepthAt(ibr_depth, p, options_.max_depth_step);
+    if (!(z > 0)) continue;
+    const Eigen::Vector3d c((p.x - ibr_view.cx) / ibr_view.fx * z, (p.y - ibr_view.cy) / ibr_view.fy * z, z);
+    const Eigen::Vector3d w = camera_to_world.apply(c);
+    corners_.push_back(p);
+    lifted_.emplace_back(float(w.x()), float(w.y()), float(w.z()));
+  }
+  tracked_.clear();
+  reference_.corners = int(corners_.size());
+  if (reference_.corners < options_.min_inliers) {
+    reference_.failure = "too few corners with depth in the IBR image";
+  } else {
+    ibr_pyramid_.build(ibr_grey_, lk_options_);  // LK's side of the reference
+  }
+  reference_times_.corners_ms = msSince(clock);
+  reference_times_.reference_ms = std::chrono::duration<double, std::milli>(clock - begin).count();
+}
+
+TrackingResult SynthesisTracker::trackPrepared(const cv::Mat& live_grey, const CameraIntrinsics& live_view) {
+  TrackingResult result;
+  times_ = reference_times_;
+  const auto begin = std::chrono::steady_clock::now();
+  auto clock = begin;
+  if (!reference_.ready) {
+    result.failure = "no reference prepared";
+    return result;
+  }
+  reference_.ready = false;  // one frame per reference: the prediction below consumes it
+  const WorldToCamera& previous_pose = reference_.pose;
+  result.pose = previous_pose;
   predicted_ = previous_pose;
-  auto clock = std::chrono::steady_clock::now();
-  // ---- Input checks: each names what is wrong ----
-  if (ibr_colour.empty() || ibr_colour.type() != CV_8UC4) {
-    result.failure = "IBR colour is not a CV_8UC4 (BGRA) image";
-    return result;
-  }
-  if (ibr_depth.type() != CV_32F || ibr_depth.size() != ibr_colour.size()) {
-    result.failure = "IBR depth is not CV_32F of the IBR colour's size";
-    return result;
-  }
-  if (ibr_view.width != ibr_colour.cols || ibr_view.height != ibr_colour.rows) {
-    result.failure = "IBR view intrinsics do not match the IBR image size";
+  if (reference_.failure) {
+    result.corners = reference_.corners;
+    result.failure = reference_.failure;
+    have_last_ = false;
     return result;
   }
   if (live_grey.empty() || live_grey.type() != CV_8UC1) {
@@ -297,17 +360,14 @@ TrackingResult SynthesisTracker::track(const cv::Mat& ibr_colour, const cv::Mat&
     result.failure = "live view intrinsics do not match the live frame size";
     return result;
   }
-  if (ibr_view.hasDistortion() || live_view.hasDistortion()) {
+  if (live_view.hasDistortion()) {
     result.failure = "IBR and live views must be pinhole (undistort the live frame first)";
     return result;
   }
-  const int factor = live_grey.cols / ibr_colour.cols;
-  if (factor < 1 || live_grey.cols != factor * ibr_colour.cols || live_grey.rows != factor * ibr_colour.rows) {
+  const cv::Size ibr_size = reference_.size;
+  const int factor = live_grey.cols / ibr_size.width;
+  if (factor < 1 || live_grey.cols != factor * ibr_size.width || live_grey.rows != factor * ibr_size.height) {
     result.failure = "live frame is not the IBR image's size times an integer";
-    return result;
-  }
-  if (!exclude.empty() && (exclude.type() != CV_8UC1 || exclude.size() != ibr_colour.size())) {
-    result.failure = "exclude mask is not CV_8U of the IBR image's size";
     return result;
   }
 
@@ -321,44 +381,14 @@ TrackingResult SynthesisTracker::track(const cv::Mat& ibr_colour, const cv::Mat&
   // Track at the IBR's scale: a larger live frame is shrunk (its pinhole scales with it).
   const cv::Mat* live = &live_grey;
   if (factor > 1) {
-    cv::resize(live_grey, live_small_, ibr_colour.size(), 0, 0, cv::INTER_AREA);
+    cv::resize(live_grey, live_small_, ibr_size, 0, 0, cv::INTER_AREA);
     live = &live_small_;
   }
-  const CameraIntrinsics live_at_ibr = factor > 1 ? live_view.resized(ibr_colour.cols, ibr_colour.rows) : live_view;
-
-  // ---- Feature extraction in the IBR image, back-projection through its depth map ----
-  cv::cvtColor(ibr_colour, ibr_grey_, cv::COLOR_BGRA2GRAY);
-  buildCornerMask(ibr_colour, ibr_depth, exclude);
-  times_.prepare_ms = msSince(clock);
-  harris_.detect(ibr_grey_, corner_mask_, options_.max_corners, options_.corner_quality, options_.corner_min_distance,
-                 tracked_);
-  if (!tracked_.empty())
-    cv::cornerSubPix(ibr_grey_, tracked_, cv::Size(4, 4), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01));
-  const CameraToWorld camera_to_world = previous_pose.inverse();
-  lifted_.clear();
-  for (const cv::Point2f& p : tracked_) {
-    // Sub-pixel refinement can move a corner by a few pixels: into the ROI's margin or off the
-    // coverage, where it must not be used.
-    const int x = int(std::lround(p.x)), y = int(std::lround(p.y));
-    if (x < 0 || y < 0 || x >= corner_mask_.cols || y >= corner_mask_.rows || !corner_mask_.at<uchar>(y, x)) continue;
-    const float z = surfaceDepthAt(ibr_depth, p, options_.max_depth_step);
-    if (!(z > 0)) continue;
-    const Eigen::Vector3d c((p.x - ibr_view.cx) / ibr_view.fx * z, (p.y - ibr_view.cy) / ibr_view.fy * z, z);
-    const Eigen::Vector3d w = camera_to_world.apply(c);
-    corners_.push_back(p);
-    lifted_.emplace_back(float(w.x()), float(w.y()), float(w.z()));
-  }
-  result.corners = int(corners_.size());
-  times_.corners_ms = msSince(clock);
-  if (result.corners < options_.min_inliers) {
-    tracked_.clear();
-    result.failure = "too few corners with depth in the IBR image";
-    return result;
-  }
+  const CameraIntrinsics live_at_ibr = factor > 1 ? live_view.resized(ibr_size.width, ibr_size.height) : live_view;
+  times_.prepare_ms += msSince(clock);
+  result.corners = reference_.corners;
 
   // ---- Matching: LK from the IBR image into the live frame, starting at the prediction ----
-  ibr_pyramid_.build(ibr_grey_, lk_options_);
   live_pyramid_.build(*live, lk_options_);
   tracked_.resize(corners_.size());
   for (size_t i = 0; i < corners_.size(); ++i) {
@@ -381,6 +411,7 @@ TrackingResult SynthesisTracker::track(const cv::Mat& ibr_colour, const cv::Mat&
   times_.lk_ms = msSince(clock);
   if (result.tracked < options_.min_inliers) {
     result.failure = "too few corners tracked into the live frame";
+    times_.live_ms = std::chrono::duration<double, std::milli>(clock - begin).count();
     return result;
   }
 
@@ -393,6 +424,7 @@ TrackingResult SynthesisTracker::track(const cv::Mat& ibr_colour, const cv::Mat&
   gate.max_rms_px = options_.max_rms_px;
   solver_.solve(object_points_, image_points_, live_at_ibr.cameraMatrix(), &predicted, gate, result);
   times_.pose_ms = msSince(clock);
+  times_.live_ms = std::chrono::duration<double, std::milli>(clock - begin).count();
   if (result.ok) {
     have_last_ = true;
     last_continued_ = continues;

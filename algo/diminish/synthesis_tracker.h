@@ -103,6 +103,16 @@ class SynthesisTracker {
                        const WorldToCamera& previous_pose, const cv::Mat& exclude, const cv::Mat& live_grey,
                        const CameraIntrinsics& live_view);
 
+  // track() in two steps. The first needs only the reference (the IBR image, its depth and the
+  // ROI mask at previous_pose: the corners, lifted to 3D, and the IBR's pyramid), so that a caller
+  // can run it on another thread while the frame the IBR was drawn for is still being composited;
+  // the second tracks one live frame from it. The images given to prepareReference may be
+  // released or reused once it returns. One trackPrepared per prepareReference: a second call
+  // without a new reference fails ("no reference prepared").
+  void prepareReference(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth, const CameraIntrinsics& ibr_view,
+                        const WorldToCamera& previous_pose, const cv::Mat& exclude);
+  TrackingResult trackPrepared(const cv::Mat& live_grey, const CameraIntrinsics& live_view);
+
   // Forgets the motion used for prediction.
   void reset() { have_last_ = false; }
   // The pose the last call started from (previous_pose, or its constant-velocity prediction).
@@ -116,9 +126,11 @@ class SynthesisTracker {
   // Where the last call's time went (wall clock, ms).
   struct StageTimes {
     double prepare_ms = 0;  // grey conversion, shrinking the live frame, the corner mask
-    double corners_ms = 0;  // Harris + sub-pixel + lifting to 3D
-    double lk_ms = 0;       // both pyramids, forward and backward LK
+    double corners_ms = 0;  // Harris + sub-pixel + lifting to 3D, the IBR's pyramid
+    double lk_ms = 0;       // the live frame's pyramid, forward and backward LK
     double pose_ms = 0;     // EPnP + RANSAC, refinement, gate
+    double reference_ms = 0;  // prepareReference in all
+    double live_ms = 0;       // trackPrepared in all
   };
   const StageTimes& lastTimes() const { return times_; }
 
@@ -137,7 +149,15 @@ class SynthesisTracker {
   std::vector<cv::Point2f> corners_, tracked_, image_points_;
   std::vector<cv::Point3f> lifted_, object_points_;
   std::vector<uchar> ok_;
-  StageTimes times_;
+  StageTimes times_, reference_times_;
+  // What prepareReference left for trackPrepared.
+  struct Reference {
+    bool ready = false;
+    const char* failure = nullptr;  // why no frame can be tracked from it
+    int corners = 0;
+    cv::Size size;
+    WorldToCamera pose;
+  } reference_;
 
   // For the constant-velocity prediction: the last successful call's previous pose and result,
   // and whether that call itself continued the one before.

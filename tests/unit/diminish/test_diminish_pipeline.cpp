@@ -273,6 +273,62 @@ TEST_F(DiminishLoop, RefusesBadInput) {
   EXPECT_THROW(DiminishPipeline(h.model, h.camera, DiminishOptions{}, lagging), std::invalid_argument);
 }
 
+// The next frame's tracking reference prepared on the worker while this frame is composited
+// (the default) against preparing it in line; with the IBR drawn at half size the reference is
+// made from that image directly. Frames 8-10 are noise (lost, then relocalized) and diminishing is
+// switched off and on at 14-15, so that every path that starts, uses or drops a reference runs:
+// every other frame must be tracked (a reference missing or left over from an earlier frame
+// fails the frame or sends it to relocalization), to the in-line poses. Not to the bit: the
+// second of two pipelines on the same frames differs from the first in the last digits from the
+// first relocalization on, whatever their options (measured: two in-line pipelines differ by the
+// same 0.025 degrees at most as these two do).
+TEST_F(DiminishLoop, TheTrackingReferenceOnAWorkerTracksAsInLine) {
+  const HeldOut& h = heldOut();
+  cv::Mat noise(h.camera.height, h.camera.width, CV_8U);
+  cv::RNG(11).fill(noise, cv::RNG::UNIFORM, 0, 256);
+  for (const int scale : {1, 2}) {
+    DiminishOptions in_line, background;
+    in_line.background_tracking_reference = false;
+    in_line.render_downscale = background.render_downscale = scale;
+    in_line.tracking_downscale = background.tracking_downscale = scale;
+    DiminishPipeline a(h.model, h.camera, in_line, RenderSettings{}), b(h.model, h.camera, background, RenderSettings{});
+    for (DiminishPipeline* p : {&a, &b}) p->setRois({eval::boundingCylinder(h.box, 0.15)});
+    cv::Mat out_a, out_b;
+    double worst_deg = 0, worst_centre = 0, worst_mean_grey = 0;
+    for (size_t i = 0; i < h.occluded.size(); ++i) {
+      if (i == 14)
+        for (DiminishPipeline* p : {&a, &b}) p->setEnabled(false);
+      if (i == 15)
+        for (DiminishPipeline* p : {&a, &b}) p->setEnabled(true);
+      const bool noisy = i >= 8 && i < 11, fresh = i == 0 || i == 11 || i == 15;  // no pose to track from
+      const DiminishFrameResult ra = a.process(frameOf(noisy ? noise : h.occluded[i], i), out_a);
+      const DiminishFrameResult rb = b.process(frameOf(noisy ? noise : h.occluded[i], i), out_b);
+      const std::string at = "scale " + std::to_string(scale) + " frame " + std::to_string(i);
+      EXPECT_EQ(ra.state, rb.state) << at;
+      if (noisy || i == 14) {
+        EXPECT_FALSE(rb.pose) << at;
+        continue;
+      }
+      ASSERT_TRUE(ra.pose && rb.pose) << at << ": " << ra.tracking.failure << " / " << rb.tracking.failure;
+      if (!fresh) {
+        EXPECT_FALSE(rb.relocalized) << at << ": not tracked (" << rb.tracking.failure << ")";
+        EXPECT_FALSE(ra.relocalized) << at << ": not tracked (" << ra.tracking.failure << ")";
+      }
+      worst_deg = std::max(worst_deg, rotationAngleBetween(ra.pose->rotation, rb.pose->rotation) * 180 / M_PI);
+      worst_centre = std::max(worst_centre, (ra.pose->cameraCentre() - rb.pose->cameraCentre()).norm());
+      cv::Mat difference;
+      cv::absdiff(out_a, out_b, difference);
+      worst_mean_grey = std::max(worst_mean_grey, cv::mean(difference, h.box_masks[i])[0]);
+      EXPECT_EQ(ra.diminished, rb.diminished) << at;
+    }
+    std::printf("scale %d: worker against in line: at most %.5f deg, %.6f apart, %.3f grey levels inside the box\n", scale,
+                worst_deg, worst_centre, worst_mean_grey);
+    EXPECT_LT(worst_deg, 0.05) << "scale " << scale;
+    EXPECT_LT(worst_centre, 0.001) << "scale " << scale;  // the scene is about 0.5 across
+    EXPECT_LT(worst_mean_grey, 1.0) << "scale " << scale;
+  }
+}
+
 TEST_F(DiminishLoop, KeepsItsModelAlive) {
   const HeldOut& h = heldOut();
   auto model = std::make_shared<const TexturedModel>(*h.model);

@@ -323,6 +323,49 @@ TEST(SynthesisTracker, TracksALiveFrameTwiceTheIbrsSize) {
   EXPECT_LT((r.pose.cameraCentre() - current.cameraCentre()).norm(), 0.005);
 }
 
+// The two steps the pipeline overlaps (the reference prepared while the last frame is
+// composited) give what track() gives, and a reference is used for one frame only.
+TEST(SynthesisTracker, APreparedReferenceTracksAsTrackDoesOnce) {
+  const synthetic::Scene scene = texturedHeightField();
+  const CameraIntrinsics view = synthetic::heightFieldIntrinsics({});
+  const WorldToCamera previous = synthetic::capPose(2.6, 20, 30);
+  const WorldToCamera current = synthetic::capPose(2.55, 22, 32.5);
+  cv::Mat ibr_colour, ibr_depth, unused_depth;
+  softwareIbr(scene, previous, view, ibr_colour, ibr_depth);
+  const cv::Mat live = greyOfBgr(synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour,
+                                                       current, view, {1, 1, 1}, &unused_depth));
+  SynthesisTracker whole{TrackingOptions{}}, stepped{TrackingOptions{}};
+  const TrackingResult expected = whole.track(ibr_colour, ibr_depth, view, previous, cv::Mat(), live, view);
+  ASSERT_TRUE(expected.ok) << expected.failure;
+
+  stepped.prepareReference(ibr_colour, ibr_depth, view, previous, cv::Mat());
+  // The reference's images are the caller's again once it returns: spoil them.
+  cv::Mat spoiled_colour = ibr_colour.clone(), spoiled_depth = ibr_depth.clone();
+  stepped.prepareReference(spoiled_colour, spoiled_depth, view, previous, cv::Mat());
+  spoiled_colour.setTo(0);
+  spoiled_depth.setTo(0);
+  const TrackingResult r = stepped.trackPrepared(live, view);
+  ASSERT_TRUE(r.ok) << r.failure;
+  EXPECT_EQ(r.corners, expected.corners);
+  EXPECT_EQ(r.tracked, expected.tracked);
+  EXPECT_EQ(r.inliers, expected.inliers);
+  EXPECT_EQ(r.pose.rotation, expected.pose.rotation);
+  EXPECT_EQ(r.pose.translation, expected.pose.translation);
+  EXPECT_GT(stepped.lastTimes().reference_ms, 0);
+  EXPECT_GT(stepped.lastTimes().live_ms, 0);
+
+  const TrackingResult again = stepped.trackPrepared(live, view);
+  EXPECT_FALSE(again.ok);
+  EXPECT_STREQ(again.failure, "no reference prepared");
+
+  // A reference that failed says why when the frame is tracked.
+  const cv::Mat everything(ibr_colour.size(), CV_8UC1, cv::Scalar(255));
+  stepped.prepareReference(ibr_colour, ibr_depth, view, previous, everything);
+  const TrackingResult excluded = stepped.trackPrepared(live, view);
+  EXPECT_FALSE(excluded.ok);
+  EXPECT_STREQ(excluded.failure, "too few corners with depth in the IBR image");
+}
+
 TEST(SynthesisTracker, PredictsFromTheMotionBetweenTrackedFramesOnly) {
   const synthetic::Scene scene = texturedHeightField();
   const CameraIntrinsics view = synthetic::heightFieldIntrinsics({});
