@@ -37,7 +37,9 @@ using Clock = std::chrono::steady_clock;
 struct Options {
   int frames = 300;
   double fps = 60;
-  std::vector<std::string> sizes{"640x480", "1280x720"};
+  // 1280x720 at 60 fps as before, and at 30 fps, the rate a 720p camera of such a board gives (the
+  // issue's target there, >= 30 fps with <= 1% dropped, is one of a 30 fps camera).
+  std::vector<std::string> sizes{"640x480", "1280x720", "1280x720@30"};
   int capture_end = 56;
 };
 
@@ -64,6 +66,10 @@ struct RunResult {
   std::vector<double> latency_ms;
   std::vector<DiminishStageTimes> stages;
   size_t delivered = 0, processed = 0, dropped = 0, diminished = 0, lost = 0;
+  // Frames dropped while the frame before them was tracked (not relocalized): the steady state.
+  // A relocalization takes several frame intervals (the frames pass through meanwhile), and the
+  // frames that arrive during it are counted apart.
+  size_t dropped_tracking = 0;
   double seconds = 0;
 };
 
@@ -99,6 +105,8 @@ RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence
   cv::Mat output;
   result.latency_ms.reserve(order.size());
   result.stages.reserve(order.size());
+  bool last_tracked = false;  // the frame processed last was tracked (or passed through, diminish off)
+  uint64_t last_sequence = 0;
   while (true) {
     Clock::time_point arrival;
     {
@@ -111,6 +119,9 @@ RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence
     }
     const DiminishFrameResult r = pipeline.process(frame, output);
     result.latency_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - arrival).count());
+    if (last_tracked && frame.sequence > last_sequence + 1) result.dropped_tracking += frame.sequence - last_sequence - 1;
+    last_tracked = !pipeline.enabled() || (r.pose.has_value() && !r.relocalized);
+    last_sequence = frame.sequence;
     result.stages.push_back(r.times);
     ++result.processed;
     if (r.diminished) ++result.diminished;
@@ -123,11 +134,18 @@ RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence
   return result;
 }
 
-cv::Size parseSize(const std::string& text) {
-  int w = 0, h = 0;
-  if (std::sscanf(text.c_str(), "%dx%d", &w, &h) != 2 || w <= 0 || h <= 0)
-    throw std::invalid_argument("--sizes: '" + text + "' is not WIDTHxHEIGHT");
-  return {w, h};
+// WIDTHxHEIGHT, or WIDTHxHEIGHT@FPS for a camera of another rate than --fps.
+struct SizeSpec {
+  cv::Size size;
+  double fps = 0;  // 0: --fps
+};
+SizeSpec parseSize(const std::string& text) {
+  int w = 0, h = 0, used = 0;
+  double fps = 0;
+  const int n = std::sscanf(text.c_str(), "%dx%d%n@%lf%n", &w, &h, &used, &fps, &used);
+  if (n < 2 || w <= 0 || h <= 0 || size_t(used) != text.size() || (n == 3 && !(fps >= 1 && fps <= 1000)))
+    throw std::invalid_argument("--sizes: '" + text + "' is not WIDTHxHEIGHT or WIDTHxHEIGHT@FPS (1 to 1000)");
+  return {{w, h}, n == 3 ? fps : 0};
 }
 
 // The model captured at the native size, its keyframes upscaled with the frames.
@@ -175,17 +193,22 @@ void runBench(const Options& o) {
   std::printf("## diminish bench run\n\nGPU: %s | %s. ViSP cube frames %d..79 (real, upscaled), played ping-pong at %.0f fps into a\n"
               "freshest-frame slot, %d frames per row; model: %zu keyframes, %zu vertices. Latency = frame arrival to output\n"
               "ready, ms as median / p99. Stage split: one loop thread (llvmpipe and OpenCV use both cores within a stage); the\n"
-              "colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted and tracked.\n",
+              "colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted and tracked, and the\n"
+              "tracking reference for frame t+1 while frame t is composited (diminish.background_* settings).\n",
               info.gl_renderer.c_str(), info.gl_version.c_str(), o.capture_end, o.fps, o.frames, captured.keyframes.size(),
               captured.vertices.size());
-  std::printf("\n| size | run | latency | throughput fps | dropped | diminished | lost |\n|---|---|---|---|---|---|---|\n");
+  std::printf("\n| size | run | latency | throughput fps | dropped | of them after a tracked frame | diminished | lost |\n"
+              "|---|---|---|---|---|---|---|---|\n");
   struct StageRow {
     std::string size;
     RunResult run;
   };
   std::vector<StageRow> stage_rows;
   for (const std::string& text : o.sizes) {
-    const cv::Size size = parseSize(text);
+    const SizeSpec spec = parseSize(text);
+    const cv::Size size = spec.size;
+    Options at_rate = o;
+    if (spec.fps > 0) at_rate.fps = spec.fps;
     const CameraIntrinsics camera = native->resized(size.width, size.height);
     std::vector<cv::Mat> sequence;
     for (size_t i = size_t(o.capture_end); i < frames.size(); ++i) {
@@ -207,10 +230,11 @@ void runBench(const Options& o) {
     pipeline.setRois({*roi});
     for (bool enabled : {false, true}) {
       pipeline.setEnabled(enabled);
-      const RunResult r = drive(pipeline, sequence, o);
+      const RunResult r = drive(pipeline, sequence, at_rate);
       const Percentiles latency = percentiles(r.latency_ms);
-      std::printf("| %s | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu |\n", text.c_str(), enabled ? "diminish" : "passthrough",
-                  latency.median, latency.p99, double(r.processed) / r.seconds, r.dropped, r.delivered, r.diminished, r.lost);
+      std::printf("| %s | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu | %zu |\n", text.c_str(),
+                  enabled ? "diminish" : "passthrough", latency.median, latency.p99, double(r.processed) / r.seconds, r.dropped,
+                  r.delivered, r.dropped_tracking, r.diminished, r.lost);
       if (enabled) stage_rows.push_back({text, r});
     }
   }
@@ -230,12 +254,17 @@ void runBench(const Options& o) {
     std::printf("\n");
   };
   row("Tracking by synthesis (incl. relocalization)", "45.7", [](const DiminishStageTimes& t) { return t.tracking + t.relocalization; });
+  row("Tracking reference: corners of the last IBR (worker, off the frame path)", "-",
+      [](const DiminishStageTimes& t) { return t.tracking_reference; });
   row("Color ratio estimation (on the frame path: hand-over to the worker)", "2.3",
       [](const DiminishStageTimes& t) { return t.photometric; });
   row("Color ratio estimation (worker, off the frame path)", "-",
       [](const DiminishStageTimes& t) { return t.photometric_background; });
   row("IBR and synthesis (render + read-back, mask, composite)", "22.2",
       [](const DiminishStageTimes& t) { return t.render + t.mask + t.composite; });
+  row("- of which render + read-back (and scaling up)", "-", [](const DiminishStageTimes& t) { return t.render; });
+  row("- of which ROI mask", "-", [](const DiminishStageTimes& t) { return t.mask; });
+  row("- of which stale-model check + composite", "-", [](const DiminishStageTimes& t) { return t.composite; });
   row("Data manipulation (undistort, conversions)", "16.5", [](const DiminishStageTimes& t) { return t.undistort; });
   row("Total", "86.7", [](const DiminishStageTimes& t) { return t.total; });
 }
@@ -247,7 +276,7 @@ void addBenchRunCommand(CLI::App& bench) {
   CLI::App* cmd = bench.add_subcommand("run", "The whole diminish loop on the real ViSP cube frames: latency, throughput, stages");
   cmd->add_option("--frames", o->frames, "Frames per row")->check(CLI::Range(10, 100000))->capture_default_str();
   cmd->add_option("--fps", o->fps, "Rate the camera thread delivers frames at")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
-  cmd->add_option("--sizes", o->sizes, "Frame sizes (the real frames upscaled)")->capture_default_str();
+  cmd->add_option("--sizes", o->sizes, "Frame sizes (the real frames upscaled), WIDTHxHEIGHT or WIDTHxHEIGHT@FPS for another rate than --fps")->capture_default_str();
   cmd->callback([o] {
     try {
       runBench(*o);
