@@ -282,7 +282,7 @@ bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const Camer
   convexHull(s.projected, s.hull);
   s.projected.clear();
   for (const auto& p : s.hull)
-    for (const Eigen::Vector2d corner : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(0.5, -0.5), Eigen::Vector2d(0.5, 0.5),
+    for (const Eigen::Vector2d& corner : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(0.5, -0.5), Eigen::Vector2d(0.5, 0.5),
                                          Eigen::Vector2d(-0.5, 0.5)})
       s.projected.push_back(p + corner);
   convexHull(s.projected, s.hull);
