@@ -134,15 +134,21 @@ TEST(PnpRansac, APredictionThatHoldsIsKept) {
   const WorldToCamera truth = somePose(rng);
   const std::vector<cv::Point3f> object = points(rng, 500, false);
   std::vector<cv::Point2f> image = projectAll(truth, object);
-  for (size_t i = 50; i < image.size(); ++i) image[i] = {anywhere(rng), anywhere(rng)};
+  // The outliers land anywhere but near their own projection: one that fell within the inlier
+  // distance by chance pulled the refined pose 0.08 degrees off (seen with clang's build, whose
+  // draws differ from gcc's in the last bits), and this test is about the prediction, not that.
+  for (size_t i = 50; i < image.size(); ++i) {
+    const cv::Point2f exact = image[i];
+    do image[i] = {anywhere(rng), anywhere(rng)};
+    while (cv::norm(image[i] - exact) < 30);
+  }
   PnpRansac ransac;
   PnpRansacOptions options;
   options.max_iterations = 1;
   WorldToCamera found;
   std::vector<int> inliers;
   ASSERT_TRUE(ransac.solve(object, image, kCamera, options, &truth, found, inliers));
-  EXPECT_GE(inliers.size(), 50u);
-  EXPECT_LE(inliers.size(), 55u);  // an outlier may land within 8 px by chance
+  EXPECT_EQ(inliers.size(), 50u);
   EXPECT_LT(degreesBetween(found, truth), 1e-3);
 }
 
