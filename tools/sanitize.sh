@@ -45,7 +45,7 @@ case "$kind" in
   thread)
     cmake -S . -B build-tsan "${common[@]}" -DDIMINISH_SANITIZE=thread
     cmake --build build-tsan -j "$jobs" --target diminishd diminishctl diminish diminish_occluded_sequence \
-      test_daemon_integration test_render_gpu test_diminish_pipeline test_web_server test_worker
+      test_daemon_integration test_render_gpu test_diminish_pipeline test_web_server test_worker test_core
     export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp"
     cd build-tsan
     # The driver stays loaded for TSan too: called_from_lib refuses a library that is unloaded.
