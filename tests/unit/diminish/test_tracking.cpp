@@ -257,15 +257,28 @@ TEST(HarrisCorners, FindTheCornersGoodFeaturesToTrackFinds) {
 
 // ---- Tracking by synthesis on the synthetic scene (no GL: the IBR is the software render) ----
 
-TEST(SynthesisTracker, RecoversAMotionAndRefusesWhatDoesNotMatch) {
+// One step of about 2.5 degrees over the synthetic scene: the IBR drawn at `previous`, the live
+// frame at `current`.
+struct SyntheticStep {
+  CameraIntrinsics view = synthetic::heightFieldIntrinsics({});
+  WorldToCamera previous = synthetic::capPose(2.6, 20, 30), current = synthetic::capPose(2.55, 22, 32.5);
+  cv::Mat ibr_colour, ibr_depth, live;
+};
+SyntheticStep syntheticStep() {
   const synthetic::Scene scene = texturedHeightField();
-  const CameraIntrinsics view = synthetic::heightFieldIntrinsics({});
-  const WorldToCamera previous = synthetic::capPose(2.6, 20, 30);
-  const WorldToCamera current = synthetic::capPose(2.55, 22, 32.5);
-  cv::Mat ibr_colour, ibr_depth, unused_depth;
-  softwareIbr(scene, previous, view, ibr_colour, ibr_depth);
-  const cv::Mat live = greyOfBgr(synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour,
-                                                       current, view, {1, 1, 1}, &unused_depth));
+  SyntheticStep s;
+  cv::Mat unused_depth;
+  softwareIbr(scene, s.previous, s.view, s.ibr_colour, s.ibr_depth);
+  s.live = greyOfBgr(synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour, s.current, s.view,
+                                           {1, 1, 1}, &unused_depth));
+  return s;
+}
+
+TEST(SynthesisTracker, RecoversAMotionAndRefusesWhatDoesNotMatch) {
+  const SyntheticStep step = syntheticStep();
+  const CameraIntrinsics& view = step.view;
+  const WorldToCamera &previous = step.previous, &current = step.current;
+  const cv::Mat &ibr_colour = step.ibr_colour, &ibr_depth = step.ibr_depth, &live = step.live;
   TrackingOptions options;
   SynthesisTracker tracker(options);
   const TrackingResult r = tracker.track(ibr_colour, ibr_depth, view, previous, cv::Mat(), live, view);
@@ -326,19 +339,14 @@ TEST(SynthesisTracker, TracksALiveFrameTwiceTheIbrsSize) {
 // The two steps the pipeline overlaps (the reference prepared while the last frame is
 // composited) give what track() gives, and a reference is used for one frame only.
 TEST(SynthesisTracker, APreparedReferenceTracksAsTrackDoesOnce) {
-  const synthetic::Scene scene = texturedHeightField();
-  const CameraIntrinsics view = synthetic::heightFieldIntrinsics({});
-  const WorldToCamera previous = synthetic::capPose(2.6, 20, 30);
-  const WorldToCamera current = synthetic::capPose(2.55, 22, 32.5);
-  cv::Mat ibr_colour, ibr_depth, unused_depth;
-  softwareIbr(scene, previous, view, ibr_colour, ibr_depth);
-  const cv::Mat live = greyOfBgr(synthetic::renderMesh(scene.model.vertices, scene.model.triangles, scene.colour,
-                                                       current, view, {1, 1, 1}, &unused_depth));
+  const SyntheticStep step = syntheticStep();
+  const CameraIntrinsics& view = step.view;
+  const WorldToCamera &previous = step.previous, &current = step.current;
+  const cv::Mat &ibr_colour = step.ibr_colour, &ibr_depth = step.ibr_depth, &live = step.live;
   SynthesisTracker whole{TrackingOptions{}}, stepped{TrackingOptions{}};
   const TrackingResult expected = whole.track(ibr_colour, ibr_depth, view, previous, cv::Mat(), live, view);
   ASSERT_TRUE(expected.ok) << expected.failure;
 
-  stepped.prepareReference(ibr_colour, ibr_depth, view, previous, cv::Mat());
   // The reference's images are the caller's again once it returns: spoil them.
   cv::Mat spoiled_colour = ibr_colour.clone(), spoiled_depth = ibr_depth.clone();
   stepped.prepareReference(spoiled_colour, spoiled_depth, view, previous, cv::Mat());
