@@ -51,11 +51,18 @@ DiminishOptions diminishOptionsFrom(const Settings& settings) {
   o.tracking_downscale = c.tracking_downscale;
   o.background_photometric = c.background_photometric;
   o.background_tracking_reference = c.background_tracking_reference;
+  o.background_relocalization = c.background_relocalization;
   o.render_downscale = c.render_downscale;
   o.stale_fraction = c.stale_fraction;
   o.stale_margin = c.stale_margin;
   o.stale_ceiling = c.stale_ceiling;
   o.stale_frames = c.stale_frames;
+  return o;
+}
+
+DiminishOptions offlineDiminishOptionsFrom(const Settings& settings) {
+  DiminishOptions o = diminishOptionsFrom(settings);
+  o.background_relocalization = false;
   return o;
 }
 

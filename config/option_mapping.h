@@ -16,6 +16,9 @@ namespace diminish {
 
 RenderSettings renderSettingsFrom(const RenderConfig& config);
 DiminishOptions diminishOptionsFrom(const Settings& settings);
+// The same for offline tools that go through recorded frames as fast as they can (run, eval,
+// bench reloc): relocalization in line, so that what they write does not depend on timing.
+DiminishOptions offlineDiminishOptionsFrom(const Settings& settings);
 
 // A GL context from [gpu]; throws std::runtime_error naming every platform tried.
 std::unique_ptr<hal::GpuContext> makeGpuContext(const GpuConfig& config);

@@ -346,6 +346,8 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> bool& { return s.diminish.background_photometric; }),
       flagOption("diminish.background_tracking_reference", "Prepare the next frame's tracking reference (the corners of the IBR just drawn) on a worker thread while this frame is composited",
                 [](Settings& s) -> bool& { return s.diminish.background_tracking_reference; }),
+      flagOption("diminish.background_relocalization", "Live loops (the daemon, bench run): relocalize on a worker thread while the frames that arrive meanwhile pass through, instead of holding the frame path for it; offline tools (run, eval) always relocalize in line",
+                [](Settings& s) -> bool& { return s.diminish.background_relocalization; }),
       intChoiceOption("diminish.render_downscale", "The IBR image is drawn at the view size divided by this and scaled back up (2: a quarter of the fragment work, a softer fill; 0: 2 from 640 pixels across, else 1)", {0, 1, 2},
                 [](Settings& s) -> int& { return s.diminish.render_downscale; }),
       realOption("diminish.stale_fraction", "Stale model: the least fraction of the textured pixels around the ROI whose local correlation with the model is lost that says the model no longer matches (the bound is learned: the median of the first stale_frames frames plus stale_margin, within stale_fraction..stale_ceiling)", 0, 1,

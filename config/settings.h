@@ -72,6 +72,7 @@ struct DiminishConfig {
   int tracking_downscale = 0;      // tracking by synthesis on images shrunk by this (1, 2, 4; 0 = auto)
   bool background_photometric = true;  // colour ratios on a worker thread, off the frame path
   bool background_tracking_reference = true;  // the next frame's tracking reference on a worker thread
+  bool background_relocalization = true;  // live loops: relocalize on a worker, frames pass through meanwhile
   int render_downscale = 0;        // the IBR drawn at the view size over this (1, 2; 0 = 2 from 640 px across) and scaled up
   double stale_fraction = 0.5;     // of textured pixels around the ROI that no longer correlate with the model: the bound's floor
   double stale_margin = 0.2;       // the bound: the first frames' median plus this

@@ -99,7 +99,8 @@ int Daemon::run() {
   engine.output_max_bytes = uint64_t(c.output_max_mib) << 20;
   engine.gpu = settings_.gpu;
   engine.capture = settings_.capture;
-  engine.diminish = diminishOptionsFrom(settings_);
+  // A step replay is processed frame by frame like `diminish run`: its relocalizations in line too.
+  engine.diminish = engine.step ? offlineDiminishOptionsFrom(settings_) : diminishOptionsFrom(settings_);
   engine.render = renderSettingsFrom(settings_.render);
   preview_ = std::make_unique<PreviewFeed>(settings_.web.preview_fps);
   engine_ = std::make_unique<Engine>(engine, loop_, *this);

@@ -30,6 +30,11 @@ void BackgroundJob::wait() {
   done_.wait(lock, [this] { return !pending_ && !busy_; });
 }
 
+bool BackgroundJob::running() {
+  std::lock_guard lock(mutex_);
+  return pending_ || busy_;
+}
+
 void BackgroundJob::loop() {
   std::unique_lock lock(mutex_);
   while (true) {

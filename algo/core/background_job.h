@@ -1,6 +1,6 @@
 // One job, run again and again on a thread of its own: start() hands it over, wait() returns once
 // it is done. The frame path uses it to overlap work that the next step does not need yet (the
-// colour ratios of frame t, the tracking reference for frame t+1). The job is fixed at
+// colour ratios of frame t, the tracking reference for frame t+1, a relocalization). The job is fixed at
 // construction, so that starting it allocates nothing. Between start() and wait() the job owns
 // whatever it works on: the caller must not write it.
 #pragma once
@@ -23,6 +23,9 @@ class BackgroundJob {
   void start();
   // Returns once no job is running (at once when none was started).
   void wait();
+  // Whether a run is pending or in progress, without waiting. False means what the last run wrote
+  // may be read (the check orders it as wait() does).
+  bool running();
 
  private:
   void loop();

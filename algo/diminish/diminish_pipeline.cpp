@@ -140,6 +140,14 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   if (options.background_photometric) worker_ = std::make_unique<PhotometricWorker>(photometric_, view_);
   if (options.background_tracking_reference)
     reference_job_ = std::make_unique<BackgroundJob>([this] { prepareTrackingReference(); });
+  if (options.background_relocalization) {
+    relocalization_grey_.create(view_.height, view_.width, CV_8UC1);
+    relocalization_job_ = std::make_unique<BackgroundJob>([this] {
+      const Clock::time_point begin = Clock::now();
+      relocalization_found_ = relocalizer_.relocalize(relocalization_grey_, view_, cv::Mat());
+      relocalization_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+    });
+  }
   stale_samples_.reserve(size_t(std::max(1, options_.stale_frames)));
   restartStaleCheck();
 }
@@ -180,9 +188,15 @@ std::optional<CylinderRoi> DiminishPipeline::placeRoi(cv::Point2f pixel, double 
   return placeRoiAtPixelSized(pixel, radius_px, height_px, ibr_.depth, ibr_.intrinsics, ibr_.pose, *up_);
 }
 
+void DiminishPipeline::waitRelocalization() {
+  if (relocalization_job_) relocalization_job_->wait();
+}
+
 void DiminishPipeline::reset() {
   finishPhotometric();
   waitTrackingReference();
+  waitRelocalization();
+  relocalization_started_ = false;  // what it finds is for a pose forgotten now
   have_pose_ = false;
   state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
   ibr_.frame = -1;
@@ -195,6 +209,8 @@ void DiminishPipeline::reset() {
 void DiminishPipeline::setEnabled(bool enabled) {
   if (enabled == enabled_) return;
   waitTrackingReference();
+  waitRelocalization();
+  relocalization_started_ = false;
   enabled_ = enabled;
   have_pose_ = false;
   ibr_.frame = -1;
@@ -258,6 +274,36 @@ bool DiminishPipeline::track(TrackingResult& result) {
   return result.ok;
 }
 
+void DiminishPipeline::relocalizeInBackground(DiminishFrameResult& result) {
+  if (relocalization_job_->running()) {
+    result.relocalization_pending = true;
+    return;
+  }
+  if (std::exchange(relocalization_started_, false)) {
+    result.times.relocalization_background = relocalization_ms_;
+    result.tracking = relocalization_found_;
+    if (relocalization_found_.ok) {
+      // The pose found is that of the frame the worker saw, not this one: the IBR is drawn there
+      // (its keyframes made resident first, as in line) and the next frame tracks from it.
+      pose_ = relocalization_found_.pose;
+      renderer_.prefetch(pose_, view_);
+      renderAt(pose_);
+      compositor_.buildMask(rois_, pose_, view_);
+      compositor_.mask().copyTo(previous_exclude_);
+      startTrackingReference();
+      if (options_.remember_relocalized_frames)  // the worker is idle: the relocalizer is ours
+        relocalizer_.rememberRegisteredFrame(ibr_.pose, ibr_.depth, ibr_.intrinsics, compositor_.mask());
+      have_pose_ = true;
+      result.relocalized = true;
+      return;
+    }
+  }
+  live_grey_.copyTo(relocalization_grey_);  // allocated at construction: the same size
+  relocalization_job_->start();
+  relocalization_started_ = true;
+  result.relocalization_pending = true;
+}
+
 DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& output_bgr) {
   DiminishFrameResult result;
   const DiminishState before = state_;
@@ -296,11 +342,23 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   bool tracked = have_pose_ && ibr_.valid() && track(result.tracking);
   result.times.tracking = msSince(mark);
   if (have_pose_ && ibr_.valid()) result.times.tracking_reference = tracker_.lastTimes().reference_ms;
+  if (!tracked && relocalization_job_) {
+    have_pose_ = false;
+    state_ = DiminishState::Relocalizing;
+    stale_run_ = fresh_run_ = 0;
+    relocalizeInBackground(result);
+    result.times.relocalization = msSince(mark);
+    live_bgr_.copyTo(output_bgr);
+    result.state = state_;
+    result.state_changed = state_ != before;
+    result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+    return result;
+  }
   // A track that only just passes the gate after a large jump (a still far from the last one)
   // may have latched onto the wrong place: on dino one was 4.3 deg off with 32 of 39 corners. Such
   // a frame is relocalized as well, and a relocalized pose wins. Video moves too little between
   // frames for this to cost anything there.
-  const bool doubtful = tracked && result.tracking.inliers < options_.tracking.confident_inliers &&
+  const bool doubtful = tracked && !relocalization_job_ && result.tracking.inliers < options_.tracking.confident_inliers &&
                         rotationAngleBetween(result.tracking.pose.rotation, pose_.rotation) * 180 / M_PI >
                             options_.tracking.confident_motion_deg;
   if (!tracked || doubtful) {

@@ -62,6 +62,14 @@ struct DiminishOptions {
   // worker thread while frame t's mask, stale check and composite go on, and frame t+1 only
   // tracks; off: in line, right after frame t's mask.
   bool background_tracking_reference = true;
+  // Without a pose, the frame is handed to a relocalization on a worker thread and passed
+  // through, as is every frame that arrives while it runs; the first frame after it renders the
+  // IBR at the pose found (for the frame it saw), still passing through, and the next one tracks
+  // from there. A relocalization takes several frame intervals: in line, it holds the frame path
+  // and the camera's frames are dropped meanwhile. Off (the default here; the daemon's setting
+  // turns it on): in line, in the same frame, so that offline output (run, eval) does not depend
+  // on timing. Live video only: it skips the doubtful-track check (a still far from the last).
+  bool background_relocalization = false;
   // A relocalized frame joins the next relocalizations as one more keyframe
   // (Relocalizer::rememberRegisteredFrame): stills far from the model's keyframes chain from the
   // last view found.
@@ -86,6 +94,7 @@ struct DiminishStageTimes {  // milliseconds, this frame
   double photometric = 0;             // on the frame path: the update in line, or handing it to the worker
   double photometric_background = 0;  // the worker's last update (off the frame path), when it runs
   double tracking_reference = 0;      // preparing the tracking reference this frame tracked from (on the worker when background)
+  double relocalization_background = 0;  // background_relocalization: the worker's relocalization this frame took the result of
   double total = 0;
 };
 
@@ -93,7 +102,9 @@ struct DiminishFrameResult {
   DiminishState state = DiminishState::Relocalizing;
   bool state_changed = false;
   bool diminished = false;  // the output holds the IBR inside the ROI (else it is the live frame)
-  bool relocalized = false; // the pose came from the keyframes this frame
+  bool relocalized = false; // the pose came from the keyframes this frame (background_relocalization:
+                            // the pose found for an earlier frame was taken up; this one has none)
+  bool relocalization_pending = false;  // background_relocalization: one runs on the worker after this frame
   std::optional<WorldToCamera> pose;
   TrackingResult tracking;
   RoiCompositor::Residual residual;
@@ -140,7 +151,9 @@ class DiminishPipeline {
     return photometric_.ratios();
   }
   IbrRenderer& renderer() { return renderer_; }
-  const Relocalizer& relocalizer() const { return relocalizer_; }
+  // background_relocalization: returns once no relocalization runs on the worker (tests, and
+  // before anything the worker reads changes).
+  void waitRelocalization();
 
  private:
   // Tracks this frame from the reference prepared after the last render.
@@ -150,6 +163,10 @@ class DiminishPipeline {
   // started on the reference worker (background_tracking_reference), else made in line.
   void startTrackingReference();
   void prepareTrackingReference();  // the work itself
+  // background_relocalization, on a frame without a pose: takes up a finished relocalization's
+  // pose (the IBR drawn there, the next frame's tracking reference), else starts one with this
+  // frame unless one runs. The frame passes through either way.
+  void relocalizeInBackground(DiminishFrameResult& result);
   void waitTrackingReference();     // before anything writes what it reads
   // The photometric worker (background_photometric): start() hands it this frame's images,
   // finish() waits for it and gives the renderer the new ratios; in line without a worker.
@@ -186,6 +203,12 @@ class DiminishPipeline {
   bool enabled_ = true;
   // Last: stopped before what they use goes.
   std::unique_ptr<BackgroundJob> reference_job_;
+  // background_relocalization: the frame it works on, what it found, whether a result waits.
+  cv::Mat relocalization_grey_;
+  TrackingResult relocalization_found_;
+  double relocalization_ms_ = 0;
+  bool relocalization_started_ = false;
+  std::unique_ptr<BackgroundJob> relocalization_job_;
   std::unique_ptr<PhotometricWorker> worker_;
 };
 

@@ -64,7 +64,7 @@ int main(int argc, char** argv) {
     const CameraIntrinsics camera = *source->info().intrinsics;
 
     // The clean pass: poses, and where the box stands (as cmd_run.cpp's boxAt).
-    DiminishPipeline clean(model, camera, diminishOptionsFrom(defaults), renderSettingsFrom(defaults.render));
+    DiminishPipeline clean(model, camera, offlineDiminishOptionsFrom(defaults), renderSettingsFrom(defaults.render));
     std::map<int64_t, WorldToCamera> poses;
     std::optional<eval::BoxOccluder> box;
     ImageFrame frame;

@@ -88,7 +88,7 @@ void runReloc(const RelocArgs& a) {
   const std::vector<SequenceFile> sequences = selectSequences(a.sequence_files, a.sequences);
   const Settings& config = settings();
   const auto gpu = makeGpuContext();
-  const DiminishOptions options = diminishOptionsFrom(config);
+  const DiminishOptions options = offlineDiminishOptionsFrom(config);
   const RenderSettings render = renderSettingsFrom(config.render);
 
   std::vector<LoadedSequence> loaded_sequences;  // all checked before any work

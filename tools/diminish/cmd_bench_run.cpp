@@ -194,7 +194,8 @@ void runBench(const Options& o) {
               "freshest-frame slot, %d frames per row; model: %zu keyframes, %zu vertices. Latency = frame arrival to output\n"
               "ready, ms as median / p99. Stage split: one loop thread (llvmpipe and OpenCV use both cores within a stage); the\n"
               "colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted and tracked, and the\n"
-              "tracking reference for frame t+1 while frame t is composited (diminish.background_* settings).\n",
+              "tracking reference for frame t+1 while frame t is composited, and a relocalization while the frames that\n"
+              "arrive meanwhile pass through (diminish.background_* settings).\n",
               info.gl_renderer.c_str(), info.gl_version.c_str(), o.capture_end, o.fps, o.frames, captured.keyframes.size(),
               captured.vertices.size());
   std::printf("\n| size | run | latency | throughput fps | dropped | of them after a tracked frame | diminished | lost |\n"
@@ -219,11 +220,14 @@ void runBench(const Options& o) {
     DiminishPipeline pipeline(std::make_shared<const TexturedModel>(resizedModel(captured, size)), camera,
                               diminishOptionsFrom(config), renderSettingsFrom(config.render));
     // An ROI on the table in the middle of the first frame, placed as a user's click would be.
+    // The first frame until it is tracked (a relocalization on the worker is waited for: the
+    // warm-up is not timed), and two more.
     cv::Mat out;
-    for (int warm = 0; warm < 3; ++warm) {
+    for (int warm = 0, tracked = 0; warm < 10 && tracked < 3; ++warm) {
       ImageFrame f;
       f.image = sequence.front();
-      pipeline.process(f, out);
+      if (pipeline.process(f, out).state == DiminishState::Tracking) ++tracked;
+      pipeline.waitRelocalization();
     }
     const auto roi = pipeline.placeRoi({0.5f * size.width, 0.6f * size.height}, 0.12 * size.width, 0.3 * size.height);
     if (!roi) throw std::runtime_error("could not place the ROI (no pose or no surface at the image centre)");
@@ -253,7 +257,19 @@ void runBench(const Options& o) {
     }
     std::printf("\n");
   };
-  row("Tracking by synthesis (incl. relocalization)", "45.7", [](const DiminishStageTimes& t) { return t.tracking + t.relocalization; });
+  row("Tracking by synthesis (incl. relocalization on the frame path)", "45.7", [](const DiminishStageTimes& t) { return t.tracking + t.relocalization; });
+  // Most frames relocalize nothing: the median is over the frames that took one up.
+  std::printf("| Relocalization (worker, off the frame path; median over the relocalizations) | - |");
+  for (const auto& s : stage_rows) {
+    std::vector<double> v;
+    for (const DiminishStageTimes& t : s.run.stages)
+      if (t.relocalization_background > 0) v.push_back(t.relocalization_background);
+    if (v.empty())
+      std::printf(" - |");
+    else
+      std::printf(" %.2f (%zu) |", percentiles(v).median, v.size());
+  }
+  std::printf("\n");
   row("Tracking reference: corners of the last IBR (worker, off the frame path)", "-",
       [](const DiminishStageTimes& t) { return t.tracking_reference; });
   row("Color ratio estimation (on the frame path: hand-over to the worker)", "2.3",

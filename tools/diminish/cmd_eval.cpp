@@ -150,7 +150,7 @@ void runEval(const EvalArgs& a) {
   const std::vector<SequenceFile> sequences = selectSequences(a.sequence_files, a.sequences);
   const Settings& config = settings();
   const auto gpu = makeGpuContext();
-  const DiminishOptions options = diminishOptionsFrom(config);
+  const DiminishOptions options = offlineDiminishOptionsFrom(config);
   const RenderSettings render = renderSettingsFrom(config.render);
 
   const std::vector<std::string> methods{"diminish", "no photometric", "nearest keyframe", kIbrAtReference, "Telea", "Navier-Stokes"};

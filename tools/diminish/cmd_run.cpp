@@ -227,7 +227,7 @@ void run(const RunArgs& a) {
     if (!check.ok) throw std::runtime_error("--model " + a.model + ": " + check.message);
     if (!check.message.empty()) std::cout << "run: " << check.message << "\n";
   }
-  const DiminishOptions options = diminishOptionsFrom(config);
+  const DiminishOptions options = offlineDiminishOptionsFrom(config);
   const RenderSettings render = renderSettingsFrom(config.render);
   // The pipelines share the model and keep it alive; --save-model writes a copy with the ROIs.
   const auto shared_model = std::make_shared<const TexturedModel>(std::move(model));

@@ -50,3 +50,20 @@ TEST(BackgroundJob, StartWaitsForTheRunInProgressAndTheDestructorForTheLast) {
   EXPECT_EQ(started.load(), 2);
   EXPECT_EQ(finished.load(), 2);
 }
+
+TEST(BackgroundJob, RunningSaysWhetherARunIsLeftWithoutWaiting) {
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  int runs = 0;  // written by the job, read once running() said false: running() orders the two
+  BackgroundJob job([&] {
+    released.wait();
+    ++runs;
+  });
+  EXPECT_FALSE(job.running());  // nothing started
+  job.start();
+  EXPECT_TRUE(job.running());  // held (pending or in progress): returns at once all the same
+  EXPECT_TRUE(job.running());
+  release.set_value();
+  while (job.running()) std::this_thread::yield();
+  EXPECT_EQ(runs, 1);
+}

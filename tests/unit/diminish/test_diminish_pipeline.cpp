@@ -329,6 +329,96 @@ TEST_F(DiminishLoop, TheTrackingReferenceOnAWorkerTracksAsInLine) {
   }
 }
 
+// background_relocalization: a frame without a pose is handed to the worker and passes through,
+// as every frame does while the worker runs; the first frame after it draws the IBR at the pose
+// found (still passing through) and the next one tracks from there, to the clean pass's pose.
+// A relocalization the worker had not finished when diminishing was switched off is dropped, not
+// taken up later. Ordered by waitRelocalization(), not by time.
+TEST_F(DiminishLoop, RelocalizesOnAWorkerWhileTheFramesPassThrough) {
+  const HeldOut& h = heldOut();
+  DiminishOptions options;
+  options.background_relocalization = true;
+  DiminishPipeline pipeline(h.model, h.camera, options, RenderSettings{});
+  pipeline.setRois({eval::boundingCylinder(h.box, 0.15)});
+  cv::Mat out, noise(h.camera.height, h.camera.width, CV_8U);
+  cv::RNG(5).fill(noise, cv::RNG::UNIFORM, 0, 256);
+  const auto passed_through = [&](const DiminishFrameResult& r, const std::string& at) {
+    EXPECT_FALSE(r.pose) << at;
+    EXPECT_FALSE(r.diminished) << at;
+    EXPECT_EQ(r.state, DiminishState::Relocalizing) << at;
+    EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0) << at << ": not the live frame";
+  };
+  const auto close_to_clean = [&](const DiminishFrameResult& r, size_t i) {
+    ASSERT_TRUE(r.pose && h.clean_poses[i]) << "frame " << i << ": " << r.tracking.failure;
+    EXPECT_LT(rotationAngleBetween(r.pose->rotation, h.clean_poses[i]->rotation) * 180 / M_PI, 0.5) << "frame " << i;
+    EXPECT_LT((r.pose->cameraCentre() - h.clean_poses[i]->cameraCentre()).norm(), 0.01) << "frame " << i;
+  };
+
+  // No pose: frame 0 starts a relocalization; frame 1, taken at once, passes through whether or
+  // not the worker is done with frame 0.
+  DiminishFrameResult r = pipeline.process(frameOf(h.occluded[0], 0), out);
+  EXPECT_TRUE(r.relocalization_pending);
+  EXPECT_FALSE(r.relocalized);
+  passed_through(r, "frame 0");
+  r = pipeline.process(frameOf(h.occluded[1], 1), out);
+  passed_through(r, "frame 1");
+  pipeline.waitRelocalization();
+  size_t i = 2;
+  if (!r.relocalized) {  // frame 1 found the worker still at frame 0: frame 2 takes its pose up
+    r = pipeline.process(frameOf(h.occluded[i], i), out);
+    EXPECT_TRUE(r.relocalized) << r.tracking.failure;
+    EXPECT_FALSE(r.relocalization_pending);
+    passed_through(r, "frame 2");
+    ++i;
+  }
+  r = pipeline.process(frameOf(h.occluded[i], i), out);  // tracked from the IBR at frame 0's pose
+  EXPECT_FALSE(r.relocalized);
+  EXPECT_TRUE(r.diminished) << "frame " << i << ": " << r.tracking.failure;
+  EXPECT_EQ(r.state, DiminishState::Tracking);
+  close_to_clean(r, i);
+
+  // Lost (the camera turned away): the noise frame goes to the worker, which finds nothing; the
+  // next frame starts another, which finds frame 9's pose; frame 10 takes it up, 11 tracks.
+  r = pipeline.process(frameOf(noise, 8), out);
+  EXPECT_TRUE(r.relocalization_pending);
+  passed_through(r, "noise");
+  pipeline.waitRelocalization();
+  r = pipeline.process(frameOf(h.occluded[9], 9), out);
+  EXPECT_FALSE(r.relocalized) << "a pose found in noise";
+  EXPECT_STRNE(r.tracking.failure, "") << "the failed relocalization's reason";
+  EXPECT_TRUE(r.relocalization_pending) << "frame 9 went to the worker";
+  passed_through(r, "frame 9");
+  pipeline.waitRelocalization();
+  r = pipeline.process(frameOf(h.occluded[10], 10), out);
+  EXPECT_TRUE(r.relocalized) << r.tracking.failure;
+  EXPECT_GT(r.times.relocalization_background, 0);
+  passed_through(r, "frame 10");
+  r = pipeline.process(frameOf(h.occluded[11], 11), out);
+  EXPECT_TRUE(r.diminished) << r.tracking.failure;
+  close_to_clean(r, 11);
+
+  // Switched off while the worker relocalizes a frame it would find: switched on again, the next
+  // frame starts afresh instead of taking up the pose found for a frame from before; reset() the same.
+  pipeline.reset();
+  r = pipeline.process(frameOf(h.occluded[12], 12), out);
+  EXPECT_TRUE(r.relocalization_pending);
+  pipeline.setEnabled(false);
+  pipeline.setEnabled(true);
+  r = pipeline.process(frameOf(h.occluded[13], 13), out);
+  EXPECT_FALSE(r.relocalized);
+  EXPECT_TRUE(r.relocalization_pending);
+  pipeline.reset();  // waits for it and drops it likewise
+  r = pipeline.process(frameOf(h.occluded[14], 14), out);
+  EXPECT_FALSE(r.relocalized);
+  EXPECT_TRUE(r.relocalization_pending);
+  pipeline.waitRelocalization();
+  r = pipeline.process(frameOf(h.occluded[15], 15), out);
+  EXPECT_TRUE(r.relocalized);
+  r = pipeline.process(frameOf(h.occluded[16], 16), out);
+  EXPECT_TRUE(r.diminished) << r.tracking.failure;
+  close_to_clean(r, 16);
+}
+
 TEST_F(DiminishLoop, KeepsItsModelAlive) {
   const HeldOut& h = heldOut();
   auto model = std::make_shared<const TexturedModel>(*h.model);

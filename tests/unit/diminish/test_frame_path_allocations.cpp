@@ -67,10 +67,13 @@ TEST(FramePath, AllocationsOverAHundredTrackedFramesStayWithinTheirBound) {
     return pipeline.process(f, output);
   };
   // Warm-up: relocalize, place the ROI where the cube stands, two passes over the frames (the
-  // buffers reach their sizes, the photometric worker and the texture cache settle).
+  // buffers reach their sizes, the photometric worker and the texture cache settle). The
+  // relocalization runs on a worker (background_relocalization) and is waited for, as a camera's
+  // next frame would be, rather than racing through the frames while it runs.
   std::optional<CylinderRoi> roi;
   while (fed < 4 * frames.size() && !roi) {
     const DiminishFrameResult r = feed();
+    pipeline.waitRelocalization();
     if (r.pose) roi = pipeline.placeRoi({192, 150}, 35, 90);
   }
   ASSERT_TRUE(roi) << "no pose, so no ROI, in the warm-up";
