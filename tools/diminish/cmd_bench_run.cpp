@@ -16,10 +16,15 @@
 #include <memory>
 #include <mutex>
 #include <thread>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Geometry>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/diminish/relocalizer.h"
 #include "algo/diminish/roi.h"
 #include "algo/eval/occluder.h"
 #include "generated/build_config.h"
@@ -40,6 +45,10 @@ struct Options {
   // 1280x720 at 60 fps as before, and at 30 fps, the rate a 720p camera of such a board gives (the
   // issue's target there, >= 30 fps with <= 1% dropped, is one of a 30 fps camera).
   std::vector<std::string> sizes{"640x480", "1280x720", "1280x720@30"};
+  // Rows with models of this many keyframes (the captured ones plus renders between them: see
+  // denseKeyframes), at these sizes.
+  std::vector<int> keyframes{400, 2000};
+  std::vector<std::string> keyframe_sizes{"640x480", "1280x720@30"};
   int capture_end = 56;
 };
 
@@ -64,6 +73,7 @@ struct FreshestSlot {
 
 struct RunResult {
   std::vector<double> latency_ms;
+  std::vector<double> uploads;  // keyframe layers uploaded per rendered frame
   std::vector<DiminishStageTimes> stages;
   size_t delivered = 0, processed = 0, dropped = 0, diminished = 0, lost = 0;
   // Frames dropped while the frame before them was tracked (not relocalized): the steady state.
@@ -123,6 +133,7 @@ RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence
     last_tracked = !pipeline.enabled() || (r.pose.has_value() && !r.relocalized);
     last_sequence = frame.sequence;
     result.stages.push_back(r.times);
+    if (r.pose) result.uploads.push_back(pipeline.renderer().stats().uploads);
     ++result.processed;
     if (r.diminished) ++result.diminished;
     if (pipeline.enabled() && !r.pose) ++result.lost;
@@ -154,6 +165,49 @@ TexturedModel resizedModel(const TexturedModel& model, cv::Size size) {
   for (Keyframe& kf : out.keyframes) {
     cv::resize(kf.image, kf.image, size, 0, 0, cv::INTER_LINEAR);
     kf.intrinsics = kf.intrinsics.resized(size.width, size.height);
+  }
+  return out;
+}
+
+// Keyframes for the large-model rows: IBR renders of the captured model at `count` poses between
+// consecutive captured keyframes along the capture path (rotation slerped, centre interpolated),
+// each jittered by up to 0.5 degrees and 0.5% of its distance to the scene, as a long capture
+// with dense keyframes holds them. Grey like the camera's frames, black where the mesh does not
+// reach, drawn in the pinhole view of the captured keyframes.
+std::vector<Keyframe> denseKeyframes(const TexturedModel& captured, int count, const RenderSettings& settings) {
+  std::vector<Keyframe> out;
+  const std::vector<Keyframe>& path = captured.keyframes;
+  if (count <= 0 || path.size() < 2) return out;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3f& v : captured.vertices) centroid += v.cast<double>();
+  centroid /= double(std::max<size_t>(1, captured.vertices.size()));
+  IbrRenderer renderer;
+  renderer.setModel(captured);
+  renderer.setSettings(settings);
+  const CameraIntrinsics view = path.front().intrinsics.withoutDistortion();
+  cv::RNG rng(1);
+  IbrFrame drawn;
+  int64_t id = 0;
+  for (const Keyframe& kf : path) id = std::max(id, kf.id + 1);
+  for (int m = 0; m < count; ++m) {
+    const double u = (m + 0.5) / count * double(path.size() - 1);
+    const size_t i = std::min(path.size() - 2, size_t(u));
+    const double t = u - double(i);
+    const Eigen::Quaterniond qa(path[i].pose.rotation), qb(path[i + 1].pose.rotation);
+    const Eigen::Vector3d centre = (1 - t) * path[i].pose.cameraCentre() + t * path[i + 1].pose.cameraCentre();
+    Eigen::Vector3d axis(rng.gaussian(1), rng.gaussian(1), rng.gaussian(1));
+    const Eigen::AngleAxisd jitter(rng.uniform(-0.5, 0.5) * M_PI / 180, axis.normalized());
+    Eigen::Vector3d shift(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+    const Eigen::Vector3d moved = centre + 0.005 * (centre - centroid).norm() * shift / std::max(1.0, shift.norm());
+    Keyframe kf;
+    kf.id = id++;
+    kf.intrinsics = view;
+    kf.pose.rotation = (jitter.toRotationMatrix() * qa.slerp(t, qb).toRotationMatrix());
+    kf.pose.translation = -kf.pose.rotation * moved;
+    renderer.prefetch(kf.pose, view);
+    renderer.render(kf.pose, view, drawn);
+    cv::cvtColor(drawn.colour, kf.image, cv::COLOR_BGRA2GRAY);
+    out.push_back(std::move(kf));
   }
   return out;
 }
@@ -195,17 +249,20 @@ void runBench(const Options& o) {
               "ready, ms as median / p99. Stage split: one loop thread (llvmpipe and OpenCV use both cores within a stage); the\n"
               "colour ratios of frame t are estimated on a worker thread while frame t+1 is undistorted and tracked, and the\n"
               "tracking reference for frame t+1 while frame t is composited, and a relocalization while the frames that\n"
-              "arrive meanwhile pass through (diminish.background_* settings).\n",
+              "arrive meanwhile pass through (diminish.background_* settings). Large models: the captured keyframes plus IBR\n"
+              "renders of the captured model between them along the capture path (jittered 0.5 deg, 0.5%%), which the\n"
+              "relocalizer leaves out (they carry no features); layer uploads = keyframe images uploaded to the texture\n"
+              "cache per rendered frame (its budget: render.texture_budget_mib).\n",
               info.gl_renderer.c_str(), info.gl_version.c_str(), o.capture_end, o.fps, o.frames, captured.keyframes.size(),
               captured.vertices.size());
-  std::printf("\n| size | run | latency | throughput fps | dropped | of them after a tracked frame | diminished | lost |\n"
-              "|---|---|---|---|---|---|---|---|\n");
+  std::printf("\n| size | model keyframes | run | latency | throughput fps | dropped | of them after a tracked frame | diminished | lost | layer uploads / frame |\n"
+              "|---|---|---|---|---|---|---|---|---|---|\n");
   struct StageRow {
     std::string size;
     RunResult run;
   };
   std::vector<StageRow> stage_rows;
-  for (const std::string& text : o.sizes) {
+  const auto benchSize = [&](const std::string& text, const TexturedModel& model, const std::string& column) {
     const SizeSpec spec = parseSize(text);
     const cv::Size size = spec.size;
     Options at_rate = o;
@@ -217,8 +274,8 @@ void runBench(const Options& o) {
       cv::resize(frames[i], up, size, 0, 0, cv::INTER_LINEAR);
       sequence.push_back(up);
     }
-    DiminishPipeline pipeline(std::make_shared<const TexturedModel>(resizedModel(captured, size)), camera,
-                              diminishOptionsFrom(config), renderSettingsFrom(config.render));
+    DiminishPipeline pipeline(std::make_shared<const TexturedModel>(model), camera, diminishOptionsFrom(config),
+                              renderSettingsFrom(config.render));
     // An ROI on the table in the middle of the first frame, placed as a user's click would be.
     // The first frame until it is tracked (a relocalization on the worker is waited for: the
     // warm-up is not timed), and two more.
@@ -236,10 +293,45 @@ void runBench(const Options& o) {
       pipeline.setEnabled(enabled);
       const RunResult r = drive(pipeline, sequence, at_rate);
       const Percentiles latency = percentiles(r.latency_ms);
-      std::printf("| %s | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu | %zu |\n", text.c_str(),
-                  enabled ? "diminish" : "passthrough", latency.median, latency.p99, double(r.processed) / r.seconds, r.dropped,
-                  r.delivered, r.dropped_tracking, r.diminished, r.lost);
-      if (enabled) stage_rows.push_back({text, r});
+      double uploads = 0;
+      for (double u : r.uploads) uploads += u;
+      std::printf("| %s | %zu | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu | %zu | %s |\n", text.c_str(),
+                  model.keyframes.size(), enabled ? "diminish" : "passthrough", latency.median, latency.p99,
+                  double(r.processed) / r.seconds, r.dropped, r.delivered, r.dropped_tracking, r.diminished, r.lost,
+                  enabled ? cv::format("%.2f", uploads / double(std::max<size_t>(1, r.uploads.size()))).c_str() : "-");
+      std::fflush(stdout);
+      if (enabled) stage_rows.push_back({column, r});
+    }
+  };
+  for (const std::string& text : o.sizes) {
+    const SizeSpec spec = parseSize(text);
+    benchSize(text, resizedModel(captured, spec.size), text);
+  }
+  // The large models: the captured keyframes, their relocalization features computed first and
+  // stored, plus renders between them (denseKeyframes), which carry none. The relocalizer indexes
+  // the captured ones only, so a relocalization costs what it does with the small model (it runs
+  // off the frame path); everything on the frame path sees every keyframe.
+  std::vector<std::pair<int, std::vector<Keyframe>>> dense;
+  for (int count : o.keyframes)
+    if (count > int(captured.keyframes.size()))
+      dense.emplace_back(count, denseKeyframes(captured, count - int(captured.keyframes.size()), renderSettingsFrom(config.render)));
+  for (const std::string& text : dense.empty() ? std::vector<std::string>{} : o.keyframe_sizes) {
+    const SizeSpec spec = parseSize(text);
+    TexturedModel base = resizedModel(captured, spec.size);
+    {
+      Relocalizer relocalizer(diminishOptionsFrom(config).tracking);
+      relocalizer.build(base);
+      relocalizer.storeFeatures(base);
+    }
+    for (const auto& [count, extra] : dense) {
+      TexturedModel model = base;
+      for (const Keyframe& kf : extra) {
+        Keyframe up = kf;
+        cv::resize(kf.image, up.image, spec.size, 0, 0, cv::INTER_LINEAR);
+        up.intrinsics = kf.intrinsics.resized(spec.size.width, spec.size.height);
+        model.keyframes.push_back(std::move(up));
+      }
+      benchSize(text, model, text + ", " + std::to_string(count) + " kf");
     }
   }
   // The paper's Table 1 layout: 393 fans, 423 keyframes, 640x512, a 2013 laptop GPU.
@@ -292,6 +384,8 @@ void addBenchRunCommand(CLI::App& bench) {
   CLI::App* cmd = bench.add_subcommand("run", "The whole diminish loop on the real ViSP cube frames: latency, throughput, stages");
   cmd->add_option("--frames", o->frames, "Frames per row")->check(CLI::Range(10, 100000))->capture_default_str();
   cmd->add_option("--fps", o->fps, "Rate the camera thread delivers frames at")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
+  cmd->add_option("--keyframes", o->keyframes, "Also run with models of this many keyframes (the captured ones plus IBR renders between them along the capture path; none: --keyframes 0)")->capture_default_str();
+  cmd->add_option("--keyframe-sizes", o->keyframe_sizes, "Frame sizes of the large-model rows")->capture_default_str();
   cmd->add_option("--sizes", o->sizes, "Frame sizes (the real frames upscaled), WIDTHxHEIGHT or WIDTHxHEIGHT@FPS for another rate than --fps")->capture_default_str();
   cmd->callback([o] {
     try {

@@ -24,6 +24,9 @@ target_link_libraries(test_diminish_pipeline PRIVATE diminish_dr diminish_eval d
 diminish_add_test(test_run_cli SOURCES test_run_cli.cpp LABELS unit)
 target_link_libraries(test_run_cli PRIVATE nlohmann_json::nlohmann_json)
 add_dependencies(test_run_cli diminish)
+# `diminish bench run`, made small: a row per size and model, each diminish row diminishing.
+diminish_add_test(test_bench_run_cli SOURCES test_bench_run_cli.cpp LABELS unit)
+add_dependencies(test_bench_run_cli diminish)
 # The frame path allocates nothing in the steady state: counted by a malloc that counts, which
 # sanitizer builds cannot take (they replace malloc themselves).
 if(NOT DIMINISH_SANITIZE)
