@@ -73,7 +73,7 @@ struct FreshestSlot {
 
 struct RunResult {
   std::vector<double> latency_ms;
-  std::vector<double> uploads;  // keyframe layers uploaded per rendered frame
+  std::vector<RenderStats> renders;  // the renderer's own split of each frame it drew
   std::vector<DiminishStageTimes> stages;
   size_t delivered = 0, processed = 0, dropped = 0, diminished = 0, lost = 0;
   // Frames dropped while the frame before them was tracked (not relocalized): the steady state.
@@ -115,6 +115,7 @@ RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence
   cv::Mat output;
   result.latency_ms.reserve(order.size());
   result.stages.reserve(order.size());
+  result.renders.reserve(order.size());
   bool last_tracked = false;  // the frame processed last was tracked (or passed through, diminish off)
   uint64_t last_sequence = 0;
   while (true) {
@@ -133,7 +134,7 @@ RunResult drive(DiminishPipeline& pipeline, const std::vector<cv::Mat>& sequence
     last_tracked = !pipeline.enabled() || (r.pose.has_value() && !r.relocalized);
     last_sequence = frame.sequence;
     result.stages.push_back(r.times);
-    if (r.pose) result.uploads.push_back(pipeline.renderer().stats().uploads);
+    if (r.pose) result.renders.push_back(pipeline.renderer().stats());
     ++result.processed;
     if (r.diminished) ++result.diminished;
     if (pipeline.enabled() && !r.pose) ++result.lost;
@@ -294,11 +295,11 @@ void runBench(const Options& o) {
       const RunResult r = drive(pipeline, sequence, at_rate);
       const Percentiles latency = percentiles(r.latency_ms);
       double uploads = 0;
-      for (double u : r.uploads) uploads += u;
+      for (const RenderStats& stats : r.renders) uploads += stats.uploads;
       std::printf("| %s | %zu | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu | %zu | %s |\n", text.c_str(),
                   model.keyframes.size(), enabled ? "diminish" : "passthrough", latency.median, latency.p99,
                   double(r.processed) / r.seconds, r.dropped, r.delivered, r.dropped_tracking, r.diminished, r.lost,
-                  enabled ? cv::format("%.2f", uploads / double(std::max<size_t>(1, r.uploads.size()))).c_str() : "-");
+                  enabled ? cv::format("%.2f", uploads / double(std::max<size_t>(1, r.renders.size()))).c_str() : "-");
       std::fflush(stdout);
       if (enabled) stage_rows.push_back({column, r});
     }
@@ -371,6 +372,22 @@ void runBench(const Options& o) {
   row("IBR and synthesis (render + read-back, mask, composite)", "22.2",
       [](const DiminishStageTimes& t) { return t.render + t.mask + t.composite; });
   row("- of which render + read-back (and scaling up)", "-", [](const DiminishStageTimes& t) { return t.render; });
+  // The renderer's split (its RenderStats): on an integrated GPU the draw leaves the CPU, the rest
+  // stays (docs/performance.md).
+  const auto render_row = [&](const char* name, auto pick) {
+    std::printf("| %s | - |", name);
+    for (const auto& s : stage_rows) {
+      std::vector<double> v;
+      for (const RenderStats& t : s.run.renders) v.push_back(pick(t));
+      std::printf(" %.2f |", percentiles(v).median);
+    }
+    std::printf("\n");
+  };
+  render_row("-- camera weights, top-k per fan (CPU)", [](const RenderStats& t) { return t.weights_ms; });
+  render_row("-- texture streaming + LUT upload", [](const RenderStats& t) { return t.stream_ms + t.lut_ms; });
+  render_row("-- draw calls (llvmpipe: vertex work and binning, in this thread)", [](const RenderStats& t) { return t.draw_ms; });
+  render_row("-- read-back (llvmpipe: the fragment work on its threads, then the copy)", [](const RenderStats& t) { return t.readback_ms; });
+  render_row("-- cameras the view's top-k lists need (count)", [](const RenderStats& t) { return double(t.selection.needed); });
   row("- of which ROI mask", "-", [](const DiminishStageTimes& t) { return t.mask; });
   row("- of which stale-model check + composite", "-", [](const DiminishStageTimes& t) { return t.composite; });
   row("Data manipulation (undistort, conversions)", "16.5", [](const DiminishStageTimes& t) { return t.undistort; });
