@@ -6,6 +6,7 @@ add_library(diminish_algo STATIC
   core/frame_range.cpp
   core/allocator_tuning.cpp
   core/box_filter.cpp
+  core/square_morphology.cpp
   core/background_job.cpp
   model/triangle_fans.cpp
   model/image_codec.cpp
@@ -13,6 +14,8 @@ add_library(diminish_algo STATIC
   model/model_store.cpp
   model/model_export.cpp
 )
+# Its per-row loops are written for the vectorizer (pmaxub / pminub), which -O2 leaves scalar.
+set_source_files_properties(core/square_morphology.cpp PROPERTIES COMPILE_OPTIONS "-O3")
 target_link_libraries(diminish_algo PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE PkgConfig::SQLITE3 Threads::Threads)
 target_include_directories(diminish_algo SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 

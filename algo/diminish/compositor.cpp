@@ -25,8 +25,6 @@ cv::Rect unite(const cv::Rect& a, const cv::Rect& b) {
   return a | b;
 }
 
-cv::Mat squareKernel(int radius) { return cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)); }
-
 // (Re)allocates `m` as zeros when its size changed; else clears only `stale`, the part written last time.
 void clearBuffer(cv::Mat& m, const cv::Size& size, const cv::Rect& stale) {
   if (m.size() != size || m.type() != CV_8U) {
@@ -42,7 +40,6 @@ void clearBuffer(cv::Mat& m, const cv::Size& size, const cv::Rect& stale) {
 void RoiCompositor::setBlurRadius(int pixels) {
   if (pixels < 0) throw std::invalid_argument("the ROI blur radius must be >= 0 pixels, not " + std::to_string(pixels));
   blur_radius_ = pixels;
-  blur_kernel_.release();
 }
 
 void RoiCompositor::buildMask(const std::vector<CylinderRoi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view) {
@@ -72,11 +69,11 @@ void RoiCompositor::buildMask(const std::vector<CylinderRoi>& rois, const WorldT
     mask_(roi_bounds_).copyTo(dilated_(roi_bounds_));
     return;
   }
-  if (blur_kernel_.empty()) blur_kernel_ = squareKernel(r);
   // Dilating by r first makes every box of side 2r + 1 centred on a mask pixel lie wholly in the
   // dilated mask: alpha is exactly 255 over the ROI and the fade lies outside it.
   const cv::Rect dilate_bounds = grown(roi_bounds_, r, size);
-  cv::dilate(mask_(dilate_bounds), dilated_(dilate_bounds), blur_kernel_);
+  cv::Mat dilated = dilated_(dilate_bounds);  // mask_ is 0 around the bounds: the same as dilating it whole
+  morphology_.dilate(mask_(dilate_bounds), dilated, r);
   // Replicating the border keeps alpha at 255 where the ROI touches the image's edge.
   cv::blur(dilated_(blend_bounds_), alpha_(blend_bounds_), cv::Size(2 * r + 1, 2 * r + 1), cv::Point(-1, -1),
            cv::BORDER_REPLICATE);
@@ -128,12 +125,9 @@ RoiCompositor::Residual RoiCompositor::surroundResidual(const cv::Mat& live_bgr,
 
   // Alpha reaches 2r from the mask; the ring is the next ring_px pixels.
   const int outer_radius = 2 * blur_radius_ + ring_px;
-  if (ring_kernel_radius_ != outer_radius) {
-    ring_kernel_ = squareKernel(outer_radius);
-    ring_kernel_radius_ = outer_radius;
-  }
   ring_bounds_ = grown(roi_bounds_, outer_radius, size);
-  cv::dilate(mask_(ring_bounds_), outer_(ring_bounds_), ring_kernel_);
+  cv::Mat outer = outer_(ring_bounds_);
+  morphology_.dilate(mask_(ring_bounds_), outer, outer_radius);
 
   double sum = 0;
   size_t outliers = 0;

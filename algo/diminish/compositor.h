@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "algo/core/box_filter.h"
+#include "algo/core/square_morphology.h"
 #include "algo/core/camera_intrinsics.h"
 #include "algo/core/pose.h"
 #include "algo/model/textured_model.h"
@@ -64,8 +65,7 @@ class RoiCompositor {
   cv::Mat live_grey_, ibr_grey_, product_, mean_live_, mean_ibr_, mean_ll_, mean_ii_, mean_li_;  // structure_change (frame-sized)
   BoxFilter box_filter_;
   cv::Rect roi_bounds_, blend_bounds_, ring_bounds_;
-  cv::Mat blur_kernel_, ring_kernel_;  // square structuring elements, rebuilt when their size changes
-  int ring_kernel_radius_ = -1;
+  SquareMorphology morphology_;  // square dilations on kept buffers (OpenCV's allocate every call)
 };
 
 }  // namespace diminish

@@ -26,12 +26,6 @@ CaptureOptions lkOptionsFrom(const TrackingOptions& o) {
   return c;
 }
 
-// A square kernel: "this close" in the chessboard metric, which OpenCV erodes and dilates
-// separably (a disc of radius 12 costs several times more per frame).
-cv::Mat squareKernel(int radius) {
-  return radius > 0 ? cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)) : cv::Mat();
-}
-
 double msSince(std::chrono::steady_clock::time_point& since) {
   const auto now = std::chrono::steady_clock::now();
   const double ms = std::chrono::duration<double, std::milli>(now - since).count();
@@ -241,8 +235,8 @@ SynthesisTracker::SynthesisTracker(const TrackingOptions& options)
     : options_(options),
       lk_options_(lkOptionsFrom(options)),
       lk_(lk_options_),
-      coverage_kernel_(squareKernel(options.coverage_margin_px)),
-      roi_kernel_(squareKernel(options.roi_margin_px)) {}
+      coverage_radius_(std::max(0, options.coverage_margin_px)),
+      roi_radius_(std::max(0, options.roi_margin_px)) {}
 
 void SynthesisTracker::buildCornerMask(const cv::Mat& ibr_colour, const cv::Mat& ibr_depth, const cv::Mat& exclude) {
   // Covered by the render (alpha 255) and with a surface depth.
@@ -250,16 +244,12 @@ void SynthesisTracker::buildCornerMask(const cv::Mat& ibr_colour, const cv::Mat&
   cv::compare(alpha_, 255, alpha_, cv::CMP_EQ);
   cv::compare(ibr_depth, 0, valid_depth_, cv::CMP_GT);
   cv::bitwise_and(alpha_, valid_depth_, mask_);
-  if (coverage_kernel_.empty()) {
-    mask_.copyTo(corner_mask_);
-  } else {
-    cv::erode(mask_, corner_mask_, coverage_kernel_);
-  }
+  morphology_.erode(mask_, corner_mask_, coverage_radius_);  // radius 0 copies
   if (!exclude.empty()) {
-    if (roi_kernel_.empty()) {
+    if (roi_radius_ == 0) {
       cv::compare(exclude, 0, exclude_dilated_, cv::CMP_NE);
     } else {
-      cv::dilate(exclude, exclude_dilated_, roi_kernel_);
+      morphology_.dilate(exclude, exclude_dilated_, roi_radius_);
     }
     corner_mask_.setTo(0, exclude_dilated_);
   }

@@ -12,6 +12,7 @@
 
 #include "algo/capture/feature_tracking.h"
 #include "algo/core/camera_intrinsics.h"
+#include "algo/core/square_morphology.h"
 #include "algo/core/pose.h"
 #include "algo/diminish/pnp_ransac.h"
 #include "algo/diminish/tracking_options.h"
@@ -142,7 +143,10 @@ class SynthesisTracker {
   LkTracker lk_;
   PoseSolver solver_;
   HarrisCorners harris_;
-  cv::Mat coverage_kernel_, roi_kernel_;
+  // "This close" in the chessboard metric: square windows (a disc of radius 12 cost several times
+  // more per frame), on kept buffers (OpenCV's erode and dilate allocate every call).
+  int coverage_radius_ = 0, roi_radius_ = 0;
+  SquareMorphology morphology_;
 
   cv::Mat ibr_grey_, live_small_, alpha_, valid_depth_, mask_, corner_mask_, exclude_dilated_;
   LkPyramid ibr_pyramid_, live_pyramid_;

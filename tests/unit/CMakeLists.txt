@@ -1,4 +1,4 @@
-diminish_add_test(test_core SOURCES core/test_camera_intrinsics.cpp core/test_pose.cpp core/test_result_and_range.cpp core/test_allocator_tuning.cpp core/test_box_filter.cpp core/test_background_job.cpp model/test_triangle_fans.cpp
+diminish_add_test(test_core SOURCES core/test_camera_intrinsics.cpp core/test_pose.cpp core/test_result_and_range.cpp core/test_allocator_tuning.cpp core/test_box_filter.cpp core/test_square_morphology.cpp core/test_background_job.cpp model/test_triangle_fans.cpp
   LABELS unit)
 diminish_add_test(test_config SOURCES config/test_settings.cpp LABELS unit)
 diminish_add_test(test_synth SOURCES synth/test_synthetic_scene.cpp LABELS unit)

@@ -341,7 +341,7 @@ TEST(SynthesisTracker, TracksALiveFrameTwiceTheIbrsSize) {
 TEST(SynthesisTracker, APreparedReferenceTracksAsTrackDoesOnce) {
   const SyntheticStep step = syntheticStep();
   const CameraIntrinsics& view = step.view;
-  const WorldToCamera &previous = step.previous, &current = step.current;
+  const WorldToCamera& previous = step.previous;
   const cv::Mat &ibr_colour = step.ibr_colour, &ibr_depth = step.ibr_depth, &live = step.live;
   SynthesisTracker whole{TrackingOptions{}}, stepped{TrackingOptions{}};
   const TrackingResult expected = whole.track(ibr_colour, ibr_depth, view, previous, cv::Mat(), live, view);
