@@ -8,6 +8,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "algo/core/allocator_tuning.h"
 #include "algo/core/background_job.h"
 #include "algo/diminish/roi.h"
 #include "algo/diminish/scene_up.h"
@@ -146,6 +147,10 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
       const Clock::time_point begin = Clock::now();
       relocalization_found_ = relocalizer_.relocalize(relocalization_grey_, view_, cv::Mat());
       relocalization_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+      // SIFT's pyramid was freed into this thread's malloc arena, which keeps it (the heap keeps
+      // freed blocks: allocator_tuning.h); each pipeline's worker may hold its own arena, so hand
+      // the free pages back here, off the frame path (the soak's rss check grew by 11% without).
+      returnFreedHeapToSystem();
     });
   }
   stale_samples_.reserve(size_t(std::max(1, options_.stale_frames)));
