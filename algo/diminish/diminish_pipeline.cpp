@@ -148,8 +148,9 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
       relocalization_found_ = relocalizer_.relocalize(relocalization_grey_, view_, cv::Mat());
       relocalization_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
       // SIFT's pyramid was freed into this thread's malloc arena, which keeps it (the heap keeps
-      // freed blocks: allocator_tuning.h); each pipeline's worker may hold its own arena, so hand
-      // the free pages back here, off the frame path (the soak's rss check grew by 11% without).
+      // freed blocks: allocator_tuning.h), and each pipeline's worker may hold an arena of its
+      // own: the free pages go back here, off the frame path. (Suspected, not proven, to be why
+      // soak_short's rss grew 11% once: docs/reliability.md.)
       returnFreedHeapToSystem();
     });
   }

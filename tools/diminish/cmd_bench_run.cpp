@@ -214,6 +214,8 @@ std::vector<Keyframe> denseKeyframes(const TexturedModel& captured, int count, c
 }
 
 void runBench(const Options& o) {
+  for (const std::string& text : o.sizes) parseSize(text);  // a bad size is refused before the capture
+  for (const std::string& text : o.keyframe_sizes) parseSize(text);
   mallopt(M_MMAP_THRESHOLD, 256 << 20);  // keep big buffers off mmap: no page faults per frame
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   const fs::path cube_dir = fs::path(DIMINISH_VISP_IMAGES_DIR) / "cube";
