@@ -160,6 +160,9 @@ json Daemon::status() const {
   source["latency"] = {{"frames", latency.frames}, {"p50_ms", latency.p50_ms}, {"p99_ms", latency.p99_ms},
                        {"max_ms", latency.max_ms}};
   source["texture_bytes"] = engine_->textureBytes();
+  const HeapUsage heap = heapUsage();
+  json memory = {{"rss_bytes", residentBytes()}, {"heap_in_use_bytes", heap.in_use_bytes},
+                 {"heap_free_bytes", heap.free_bytes}};
   if (const auto k = engine_->camera()) source["calibration"] = {{"width", k->width}, {"height", k->height}, {"fx", k->fx}};
   json s = {{"state", toString(mode_)},
             {"degraded", degraded},
@@ -169,6 +172,7 @@ json Daemon::status() const {
             {"source", source},
             {"gpu", {{"available", gpu_available_}, {"description", gpu_description_}}},
             {"output", engine_->outputDescription()},
+            {"memory", memory},
             {"clients", server_->clientCount()},
             {"web", webStatus()},
             {"busy", worker_.busy()},

@@ -95,6 +95,7 @@ std::string prometheusMetrics(const json& status) {
   const json source = status.value("source", json::object());
   const json latency = source.value("latency", json::object());
   const json web = status.value("web", json::object());
+  const json memory = status.value("memory", json::object());
   out.precision(10);
   metric("diminish_up", "gauge", "1 while the daemon answers", 1);
   metric("diminish_ready", "gauge", "1 when /healthz says ready", healthOf(status).first == 200 ? 1 : 0);
@@ -125,6 +126,9 @@ std::string prometheusMetrics(const json& status) {
       << "diminish_frame_latency_ms{quantile=\"0.99\"} " << number(latency, "p99_ms") << "\n"
       << "diminish_frame_latency_ms{quantile=\"1\"} " << number(latency, "max_ms") << "\n";
   metric("diminish_texture_bytes", "gauge", "Keyframe texture memory of the renderer", number(source, "texture_bytes"));
+  metric("diminish_resident_bytes", "gauge", "Resident memory of the daemon", number(memory, "rss_bytes"));
+  metric("diminish_heap_in_use_bytes", "gauge", "Heap in live blocks (RSS growing while this stays flat is not a leak)",
+         number(memory, "heap_in_use_bytes"));
   metric("diminish_clients", "gauge", "Control socket connections", status.value("clients", 0.0));
   metric("diminish_web_streams", "gauge", "Preview and event streams open", number(web, "streams"));
   metric("diminish_web_refused_total", "counter", "HTTP requests refused (limits, credential, origin)", number(web, "refused"));

@@ -41,8 +41,9 @@
 #           the judged part). The first two captures after the setup always fall in the warm-up.
 # A sampler reads the daemon every 10 s: VmRSS and Threads from /proc/PID/status, the number of
 # entries in /proc/PID/fd, and from `diminishctl --json status` the state, source.frames_processed,
-# frames_dropped, source.latency (p50, p99 over the last 512 frames) and source.texture_bytes:
-# OUT/samples.csv. What the driver did, with each command's exit status: OUT/events.csv. The
+# frames_dropped, source.latency (p50, p99 over the last 512 frames), source.texture_bytes and
+# memory.heap_in_use_bytes / heap_free_bytes (live and free heap: RSS that grows while the heap in use
+# stays flat is memory freed but still resident, not a leak): OUT/samples.csv. What the driver did, with each command's exit status: OUT/events.csv. The
 # daemon's log: OUT/diminishd.log; the subscribe clients' events: OUT/subscribe.jsonl.
 #
 # At the end it stops the daemon with SIGTERM and checks (OUT/summary.md, and stdout):
@@ -151,7 +152,7 @@ LOCK=$OUT/.sample.lock
 : >"$LOCK"
 SAMPLES=$OUT/samples.csv
 EVENTS=$OUT/events.csv
-echo "t_s,soak_s,phase,rss_kib,fds,threads,state,frames_processed,frames_dropped,p50_ms,p99_ms,texture_bytes,latency_frames,frames_read,frames_diminished,pipeline_state,answered" >"$SAMPLES"
+echo "t_s,soak_s,phase,rss_kib,fds,threads,state,frames_processed,frames_dropped,p50_ms,p99_ms,texture_bytes,latency_frames,frames_read,frames_diminished,pipeline_state,answered,heap_in_use_kib,heap_free_kib" >"$SAMPLES"
 echo "t_s,soak_s,event,rc,frames_processed,detail" >"$EVENTS"
 
 log() { printf 'soak: %s\n' "$*" >&2; }
@@ -256,7 +257,7 @@ make_sequence() {
 # ---- the sampler (a background process) ----
 
 sample_once() {
-  local t s phase rss="" threads="" fds="" fields answered=1
+  local t s phase rss="" threads="" fds="" fields answered=1 heap=","
   read -r t s < <(elapsed)
   if [ -z "$s" ]; then phase=setup
   elif awk -v s="$s" -v w="$WARM_S" 'BEGIN { exit !(s < w) }'; then phase=warmup
@@ -274,11 +275,12 @@ sample_once() {
     fields=$(jq -r '[.state, .source.frames_processed, .source.frames_dropped, .source.latency.p50_ms, .source.latency.p99_ms,
                      .source.texture_bytes, .source.latency.frames, .source.frames_read, .diminish.frames_diminished,
                      .diminish.pipeline_state] | map(. // "" | tostring) | join(",")' <<<"$json")
+    heap=$(jq -r '[.memory.heap_in_use_bytes, .memory.heap_free_bytes] | map(if . == null then "" else (. / 1024 | floor | tostring) end) | join(",")' <<<"$json")
   else
     answered=0
     fields="unanswered,,,,,,,,,"
   fi
-  echo "$t,$s,$phase,$rss,$fds,$threads,$fields,$answered" >>"$SAMPLES"
+  echo "$t,$s,$phase,$rss,$fds,$threads,$fields,$answered,$heap" >>"$SAMPLES"
 }
 
 sampler() {
@@ -636,6 +638,8 @@ p50_first=$(values p50_ms "$WARM_S" $((WARM_S + 60)) | median)
 p50_last=$(values p50_ms $((TOTAL_S - 60)) $((TOTAL_S + 3600)) | median)
 tex_first=$(values texture_bytes "$WARM_S" $((WARM_S + 60)) | median)
 tex_last=$(values texture_bytes $((TOTAL_S - 60)) $((TOTAL_S + 3600)) | median)
+heap_first=$(values heap_in_use_kib "$WARM_S" $((WARM_S + 60)) | median)
+heap_last=$(values heap_in_use_kib $((TOTAL_S - 60)) $((TOTAL_S + 3600)) | median)
 rss_min=$(rows rss_kib | sort -g | head -n 1)
 rss_max=$(rows rss_kib | sort -g | tail -n 1)
 frames_end=$(awk -F, 'NR > 1 && $8 != "" { f = $8; d = $9 } END { print f, d }' "$SAMPLES")
@@ -660,6 +664,7 @@ WALL_S=$((($(now_us) - START_US) / 1000000))
   echo "| also seen | |"
   echo "|---|---|"
   echo "| RSS after warm-up, min / max | $(fmt "$(awk -v x="${rss_min:-0}" 'BEGIN { print x / 1024 }')") / $(fmt "$(awk -v x="${rss_max:-0}" 'BEGIN { print x / 1024 }')") MiB |"
+  echo "| heap in use (status memory.heap_in_use_bytes), first / last minute median | $(fmt "$(awk -v x="${heap_first:-0}" 'BEGIN { print x / 1024 }')") / $(fmt "$(awk -v x="${heap_last:-0}" 'BEGIN { print x / 1024 }')") MiB |"
   echo "| latency p50, first / last minute median | $(fmt "$p50_first") / $(fmt "$p50_last") ms |"
   echo "| texture cache, first / last minute median | $(fmt "$(awk -v x="${tex_first:-0}" 'BEGIN { print x / 1048576 }')") / $(fmt "$(awk -v x="${tex_last:-0}" 'BEGIN { print x / 1048576 }')") MiB |"
   echo "| frames processed / dropped at the end | ${frames_end% *} / ${frames_end#* } |"

@@ -1,6 +1,9 @@
 #include "algo/core/allocator_tuning.h"
 
 #include <malloc.h>
+#include <unistd.h>
+
+#include <fstream>
 
 namespace diminish {
 
@@ -19,6 +22,21 @@ bool keepLargeAllocationsInHeap() {
 bool returnFreedHeapToSystem() {
   // 0: keep no padding at the top; glibc also releases whole free pages inside every arena.
   return malloc_trim(0) == 1;
+}
+
+HeapUsage heapUsage() {
+  const struct mallinfo2 info = mallinfo2();
+  HeapUsage usage;
+  usage.in_use_bytes = info.uordblks + info.hblkhd;
+  usage.free_bytes = info.fordblks;
+  return usage;
+}
+
+size_t residentBytes() {
+  std::ifstream statm("/proc/self/statm");
+  size_t size_pages = 0, resident_pages = 0;
+  if (!(statm >> size_pages >> resident_pages)) return 0;
+  return resident_pages * static_cast<size_t>(sysconf(_SC_PAGESIZE));
 }
 
 }  // namespace diminish

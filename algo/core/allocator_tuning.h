@@ -8,6 +8,8 @@
 // inside the daemon and the tools against 40 ms with the pages kept (bench reloc, templeRing,
 // docs/diminish.md). A fixed mmap threshold and a high trim threshold keep freed blocks in the
 // heap for the next call; memory is held at its high-water mark instead of going back and forth.
+#include <cstddef>
+
 namespace diminish {
 
 // Returns false if glibc refused a setting (the program runs on, only slower).
@@ -21,5 +23,19 @@ bool keepLargeAllocationsInHeap();
 // the next relocalization faults its pyramid in once and then reuses it as before.
 // Returns true if some memory was returned.
 bool returnFreedHeapToSystem();
+
+// What the heap holds (glibc's mallinfo2, summed over every arena): bytes in live blocks (mmapped
+// ones included) and bytes free inside the arenas (resident or already handed back by a trim).
+// Why: RSS alone cannot tell a leak (live bytes grow) from fragmentation (free pieces between live
+// blocks stay resident); the daemon's status reports both (docs/protocol.md) and the soak samples them.
+// Not for the frame path: it walks every arena's bins under their locks.
+struct HeapUsage {
+  size_t in_use_bytes = 0;
+  size_t free_bytes = 0;
+};
+HeapUsage heapUsage();
+
+// This process's resident set (/proc/self/statm), 0 when it cannot be read.
+size_t residentBytes();
 
 }  // namespace diminish

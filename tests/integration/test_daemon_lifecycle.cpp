@@ -123,6 +123,10 @@ TEST(DaemonLifecycle, CaptureSaveRestartDiminishSnapshot) {
     EXPECT_LE(latency["p50_ms"].get<double>(), latency["p99_ms"].get<double>());
     EXPECT_LE(latency["p99_ms"].get<double>(), latency["max_ms"].get<double>());
     EXPECT_GT(status["source"]["texture_bytes"].get<int64_t>(), 0) << status.dump();
+    // The memory the soak tells a leak from fragmentation by (0 heap under a sanitizer's malloc).
+    EXPECT_GT(status["memory"]["rss_bytes"].get<int64_t>(), 0) << status.dump();
+    EXPECT_GE(status["memory"]["heap_in_use_bytes"].get<int64_t>(), 0) << status.dump();
+    EXPECT_GE(status["memory"]["heap_free_bytes"].get<int64_t>(), 0) << status.dump();
     const CtlResult shot = ctl(socket, "snapshot last");
     ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
     EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;

@@ -3,8 +3,6 @@
 // for blocks over 128 KiB), and freeing it does not hand the pages back.
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
-#include <unistd.h>
 
 #include <gtest/gtest.h>
 #include <malloc.h>
@@ -42,16 +40,6 @@ TEST(AllocatorTuning, LargeBlocksComeFromTheHeapAndStayThere) {
   EXPECT_GE(after.fordblks, kBlock);
 }
 
-namespace {
-// Resident pages of this process, from /proc/self/statm (its second field).
-size_t residentBytes() {
-  std::ifstream statm("/proc/self/statm");
-  size_t size_pages = 0, resident_pages = 0;
-  statm >> size_pages >> resident_pages;
-  return resident_pages * static_cast<size_t>(sysconf(_SC_PAGESIZE));
-}
-}  // namespace
-
 // returnFreedHeapToSystem(): a block freed into the heap stays resident (the setting above) until
 // the trim, which hands its pages back; what the daemon's worker does after a save or a load.
 TEST(AllocatorTuning, TheTrimHandsFreedHeapPagesBack) {
@@ -70,3 +58,25 @@ TEST(AllocatorTuning, TheTrimHandsFreedHeapPagesBack) {
   ASSERT_GT(kept, trimmed);
   EXPECT_GE(kept - trimmed, kBlock / 2) << "the freed block's pages are still resident after the trim";
 }
+
+// heapUsage(): a live block counts as in use (whether the heap or an mmap holds it) and no longer
+// once freed; the free bytes it leaves in the heap show as free. What the daemon's status reports.
+TEST(AllocatorTuning, HeapUsageCountsLiveAndFreeBytes) {
+#ifdef DIMINISH_SANITIZER_MALLOC
+  GTEST_SKIP() << "a sanitizer's allocator replaces glibc's heap (mallinfo2 does not see it)";
+#endif
+  ASSERT_TRUE(keepLargeAllocationsInHeap());
+  constexpr size_t kBlock = 8u << 20;
+  const HeapUsage before = heapUsage();
+  char* volatile block = static_cast<char*>(std::malloc(kBlock));
+  ASSERT_NE(block, nullptr);
+  std::memset(block, 1, kBlock);
+  const HeapUsage held = heapUsage();
+  EXPECT_GE(held.in_use_bytes, before.in_use_bytes + kBlock);
+  std::free(block);
+  const HeapUsage after = heapUsage();
+  EXPECT_LT(after.in_use_bytes, held.in_use_bytes - kBlock / 2);
+  EXPECT_GE(after.free_bytes, kBlock) << "the freed block is not counted free in the heap";
+  EXPECT_GT(residentBytes(), kBlock);
+}
+

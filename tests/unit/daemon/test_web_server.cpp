@@ -248,6 +248,7 @@ TEST(WebMetrics, EverySampleHasItsHelpAndTypeAndAValue) {
                         {{"open", true}, {"frames_read", 120}, {"frames_processed", 118}, {"frames_dropped", 2},
                          {"frames_diminished", 90}, {"frames_lost", 7}, {"relocalizations", 3}, {"frame_rate", 29.5},
                          {"texture_bytes", 4866048}, {"latency", {{"p50_ms", 14.5}, {"p99_ms", 29.0}, {"max_ms", 31.0}}}}},
+                       {"memory", {{"rss_bytes", 301989888}, {"heap_in_use_bytes", 160432128}, {"heap_free_bytes", 4096}}},
                        {"clients", 2},
                        {"web", {{"streams", 1}, {"refused", 4}}},
                        {"uptime_s", 61.5}};
@@ -275,6 +276,8 @@ TEST(WebMetrics, EverySampleHasItsHelpAndTypeAndAValue) {
   EXPECT_EQ(values["diminish_frame_rate"], "29.5");
   EXPECT_EQ(values["diminish_frame_latency_ms{quantile=\"0.99\"}"], "29");
   EXPECT_EQ(values["diminish_texture_bytes"], "4866048");
+  EXPECT_EQ(values["diminish_resident_bytes"], "301989888");
+  EXPECT_EQ(values["diminish_heap_in_use_bytes"], "160432128");
   EXPECT_EQ(values["diminish_state{state=\"diminishing\"}"], "1");
   EXPECT_EQ(values["diminish_state{state=\"idle\"}"], "0");
   EXPECT_EQ(values["diminish_degraded{condition=\"output-error\"}"], "1");
