@@ -16,7 +16,12 @@ bool keepLargeAllocationsInHeap() {
   constexpr int kTrimThreshold = 256 << 20;
   const bool mmap_ok = mallopt(M_MMAP_THRESHOLD, kMmapThreshold) == 1;
   const bool trim_ok = mallopt(M_TRIM_THRESHOLD, kTrimThreshold) == 1;
-  return mmap_ok && trim_ok;
+  // One arena for every thread: a thread's own arena keeps its free top resident (malloc_trim
+  // shrinks only the main arena's top, and free() only past the trim threshold above), so what a
+  // worker freed could never be handed back. The frame path's few allocations a frame mostly come
+  // from each thread's cache (tcache) without the arena's lock.
+  const bool arena_ok = mallopt(M_ARENA_MAX, 1) == 1;
+  return mmap_ok && trim_ok && arena_ok;
 }
 
 bool returnFreedHeapToSystem() {

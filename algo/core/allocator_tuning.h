@@ -8,6 +8,9 @@
 // inside the daemon and the tools against 40 ms with the pages kept (bench reloc, templeRing,
 // docs/diminish.md). A fixed mmap threshold and a high trim threshold keep freed blocks in the
 // heap for the next call; memory is held at its high-water mark instead of going back and forth.
+// Every thread shares the main arena (M_ARENA_MAX 1), so that returnFreedHeapToSystem() below
+// reaches all free memory: a per-thread arena's free top is out of malloc_trim's reach, and the
+// soak's RSS stepped up by what a capture or a relocalization had left there (docs/reliability.md).
 #include <cstddef>
 
 namespace diminish {
@@ -26,8 +29,8 @@ bool returnFreedHeapToSystem();
 
 // What the heap holds (glibc's mallinfo2, summed over every arena): bytes in live blocks (mmapped
 // ones included) and bytes free inside the arenas (resident or already handed back by a trim).
-// Why: RSS alone cannot tell a leak (live bytes grow) from fragmentation (free pieces between live
-// blocks stay resident); the daemon's status reports both (docs/protocol.md) and the soak samples them.
+// Why: RSS alone cannot tell a leak (live bytes grow) from freed memory that stays resident; the
+// daemon's status reports both (docs/protocol.md) and the soak samples them.
 // Not for the frame path: it walks every arena's bins under their locks.
 struct HeapUsage {
   size_t in_use_bytes = 0;

@@ -147,10 +147,9 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
       const Clock::time_point begin = Clock::now();
       relocalization_found_ = relocalizer_.relocalize(relocalization_grey_, view_, cv::Mat());
       relocalization_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
-      // SIFT's pyramid was freed into this thread's malloc arena, which keeps it (the heap keeps
-      // freed blocks: allocator_tuning.h), and each pipeline's worker may hold an arena of its
-      // own: the free pages go back here, off the frame path. (Suspected, not proven, to be why
-      // soak_short's rss grew 11% once: docs/reliability.md.)
+      // SIFT's pyramid was freed into the heap, which keeps freed blocks (allocator_tuning.h):
+      // its pages go back here, off the frame path, so that a long-running daemon's RSS is its
+      // live memory whenever it tracks (the next relocalization faults the pyramid in again).
       returnFreedHeapToSystem();
     });
   }

@@ -3,6 +3,8 @@
 // for blocks over 128 KiB), and freeing it does not hand the pages back.
 #include <cstdlib>
 #include <cstring>
+#include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <malloc.h>
@@ -80,3 +82,29 @@ TEST(AllocatorTuning, HeapUsageCountsLiveAndFreeBytes) {
   EXPECT_GT(residentBytes(), kBlock);
 }
 
+// The same for memory another thread allocated and freed (the relocalization worker's SIFT pyramid,
+// the capture's keyframes on the frame loop): glibc gives a thread its own arena, whose free top
+// the trim never shrinks, and with the high trim threshold nor does free(); so the settings keep
+// every thread in the main arena, where the trim reaches all of it. Without M_ARENA_MAX 1 this
+// fails: the freed blocks stay resident in the thread's arena (the soak's RSS steps, reliability.md).
+TEST(AllocatorTuning, TheTrimHandsBackWhatAnotherThreadFreed) {
+#ifdef DIMINISH_SANITIZER_MALLOC
+  GTEST_SKIP() << "a sanitizer's allocator replaces glibc's heap (no malloc_trim)";
+#endif
+  ASSERT_TRUE(keepLargeAllocationsInHeap());
+  constexpr size_t kBlock = 1u << 20, kBlocks = 24;  // a pyramid's worth, in blocks under the mmap threshold
+  std::thread worker([] {
+    std::vector<char*> blocks;
+    for (size_t i = 0; i < kBlocks; ++i) {
+      blocks.push_back(static_cast<char*>(std::malloc(kBlock)));
+      std::memset(blocks.back(), 1, kBlock);
+    }
+    for (char* b : blocks) std::free(b);
+  });
+  worker.join();
+  const size_t kept = residentBytes();
+  returnFreedHeapToSystem();
+  const size_t trimmed = residentBytes();
+  ASSERT_GE(kept, trimmed);
+  EXPECT_GE(kept - trimmed, kBlock * kBlocks / 2) << "what the worker freed is still resident after the trim";
+}
