@@ -279,6 +279,12 @@ bool DiminishPipeline::track(TrackingResult& result) {
   return result.ok;
 }
 
+void DiminishPipeline::losePose() {
+  have_pose_ = false;
+  state_ = DiminishState::Relocalizing;
+  stale_run_ = fresh_run_ = 0;  // the stale-model check starts over with the next pose
+}
+
 void DiminishPipeline::relocalizeInBackground(DiminishFrameResult& result) {
   if (relocalization_job_->running()) {
     result.relocalization_pending = true;
@@ -335,29 +341,25 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
     cv::cvtColor(*undistorted, live_grey_, cv::COLOR_BGR2GRAY);
   }
   result.times.undistort = msSince(mark);
-  if (!enabled_) {
+  // The frame goes out as it came (undistorted): diminishing is off, or the frame has no pose.
+  const auto pass_through = [&]() -> DiminishFrameResult& {
     live_bgr_.copyTo(output_bgr);
     result.state = state_;
     result.state_changed = state_ != before;
     result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
     return result;
-  }
+  };
+  if (!enabled_) return pass_through();
 
   // Geometric registration (4.1): track by synthesis from the last IBR image, else relocalize.
   bool tracked = have_pose_ && ibr_.valid() && track(result.tracking);
   result.times.tracking = msSince(mark);
   if (have_pose_ && ibr_.valid()) result.times.tracking_reference = tracker_.lastTimes().reference_ms;
   if (!tracked && relocalization_job_) {
-    have_pose_ = false;
-    state_ = DiminishState::Relocalizing;
-    stale_run_ = fresh_run_ = 0;
+    losePose();
     relocalizeInBackground(result);
     result.times.relocalization = msSince(mark);
-    live_bgr_.copyTo(output_bgr);
-    result.state = state_;
-    result.state_changed = state_ != before;
-    result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-    return result;
+    return pass_through();
   }
   // A track that only just passes the gate after a large jump (a still far from the last one)
   // may have latched onto the wrong place: on dino one was 4.3 deg off with 32 of 39 corners. Such
@@ -381,16 +383,11 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
     }
     result.times.relocalization = msSince(mark);
   }
-  have_pose_ = tracked;
   if (!tracked) {
-    state_ = DiminishState::Relocalizing;
-    stale_run_ = fresh_run_ = 0;
-    live_bgr_.copyTo(output_bgr);
-    result.state = state_;
-    result.state_changed = state_ != before;
-    result.times.total = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-    return result;
+    losePose();
+    return pass_through();
   }
+  have_pose_ = true;
   pose_ = result.tracking.pose;
   result.pose = pose_;
 

@@ -163,6 +163,8 @@ class DiminishPipeline {
   // started on the reference worker (background_tracking_reference), else made in line.
   void startTrackingReference();
   void prepareTrackingReference();  // the work itself
+  // No pose for this frame: relocalizing from the next one.
+  void losePose();
   // background_relocalization, on a frame without a pose: takes up a finished relocalization's
   // pose (the IBR drawn there, the next frame's tracking reference), else starts one with this
   // frame unless one runs. The frame passes through either way.
