@@ -1,6 +1,7 @@
 // `diminish bench run` as docs/diminish.md runs it, made small: every size and model row is
 // printed, and every diminish row diminishes (a warm-up that never tracks, or a large model that
 // cannot be drawn, fails the command or leaves a row with nothing diminished). No time is checked.
+#include <cstdlib>
 #include <filesystem>
 #include <sstream>
 #include <string>
@@ -51,7 +52,13 @@ TEST(BenchRunCli, PrintsARowPerSizeAndModelAndEachDiminishes) {
     ASSERT_EQ(diminish.size(), 10u) << model << " keyframes:\n" << r.output;
     EXPECT_EQ(passthrough[7], "0") << "nothing is diminished with the pipeline off";
     EXPECT_GT(std::stoi(diminish[7]), 0) << model << " keyframes: nothing diminished\n" << r.output;
-    EXPECT_NE(diminish[9], "-");  // the layer uploads are counted
+    // Layer uploads a rendered frame: a number, at most every keyframe of the model; none without the pipeline.
+    EXPECT_EQ(passthrough[9], "-");
+    char* end = nullptr;
+    const double uploads = std::strtod(diminish[9].c_str(), &end);
+    EXPECT_TRUE(!diminish[9].empty() && *end == '\0') << "uploads cell '" << diminish[9] << "'";
+    EXPECT_GE(uploads, 0.0);
+    EXPECT_LE(uploads, std::stod(model)) << r.output;
   }
   EXPECT_NE(r.output.find("| stage | paper | 384x288 | 384x288, 40 kf |"), std::string::npos) << r.output;
 }
