@@ -175,14 +175,14 @@ void HarrisCorners::detect(const cv::Mat& grey, const cv::Mat& mask, int max_cor
   cv::multiply(dx_, dx_, dxx_);
   cv::multiply(dx_, dy_, dxy_);
   cv::multiply(dy_, dy_, dyy_);
-  const cv::Size block(3, 3);
-  cv::boxFilter(dxx_, dxx_, CV_32F, block, cv::Point(-1, -1), false, cv::BORDER_REFLECT_101);
-  cv::boxFilter(dxy_, dxy_, CV_32F, block, cv::Point(-1, -1), false, cv::BORDER_REFLECT_101);
-  cv::boxFilter(dyy_, dyy_, CV_32F, block, cv::Point(-1, -1), false, cv::BORDER_REFLECT_101);
+  // The 3x3 sums on kept buffers (cv::boxFilter builds a filter engine each call); not in place.
+  box_.apply(dxx_, sxx_, 1, false);
+  box_.apply(dxy_, sxy_, 1, false);
+  box_.apply(dyy_, syy_, 1, false);
   response_.create(grey.size(), CV_32F);
   const float k = 0.04f;
   for (int y = 0; y < grey.rows; ++y) {
-    const float *a = dxx_.ptr<float>(y), *b = dxy_.ptr<float>(y), *c = dyy_.ptr<float>(y);
+    const float *a = sxx_.ptr<float>(y), *b = sxy_.ptr<float>(y), *c = syy_.ptr<float>(y);
     float* r = response_.ptr<float>(y);
     for (int x = 0; x < grey.cols; ++x) r[x] = a[x] * c[x] - b[x] * b[x] - k * (a[x] + c[x]) * (a[x] + c[x]);
   }
@@ -194,14 +194,21 @@ void HarrisCorners::detect(const cv::Mat& grey, const cv::Mat& mask, int max_cor
   }
   if (!(max_response > 0)) return;
   const float threshold = float(max_response * quality);
-  // Local maxima of the 3x3 neighbourhood above the threshold, inside the mask, strongest first.
-  cv::dilate(response_, dilated_, cv::Mat());
+  // Local maxima of the 3x3 neighbourhood above the threshold, inside the mask, strongest first:
+  // no smaller than any of the 8 neighbours, which is what r == dilate(r) tested (every pixel
+  // looked at has all 8 inside the image), without a dilated copy of the whole image.
   candidates_.clear();
   for (int y = 1; y + 1 < grey.rows; ++y) {
-    const float *r = response_.ptr<float>(y), *d = dilated_.ptr<float>(y);
+    const float *above = response_.ptr<float>(y - 1), *r = response_.ptr<float>(y), *below = response_.ptr<float>(y + 1);
     const uchar* m = mask.empty() ? nullptr : mask.ptr<uchar>(y);
-    for (int x = 1; x + 1 < grey.cols; ++x)
-      if (r[x] > threshold && r[x] == d[x] && (!m || m[x])) candidates_.emplace_back(r[x], y * grey.cols + x);
+    for (int x = 1; x + 1 < grey.cols; ++x) {
+      const float v = r[x];
+      if (!(v > threshold) || (m && !m[x])) continue;
+      if (v < r[x - 1] || v < r[x + 1] || v < above[x - 1] || v < above[x] || v < above[x + 1] || v < below[x - 1] ||
+          v < below[x] || v < below[x + 1])
+        continue;
+      candidates_.emplace_back(v, y * grey.cols + x);
+    }
   }
   std::sort(candidates_.begin(), candidates_.end(),
             [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });

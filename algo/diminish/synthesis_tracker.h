@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "algo/capture/feature_tracking.h"
+#include "algo/core/box_filter.h"
 #include "algo/core/camera_intrinsics.h"
 #include "algo/core/square_morphology.h"
 #include "algo/core/pose.h"
@@ -76,7 +77,8 @@ class HarrisCorners {
               std::vector<cv::Point2f>& corners);
 
  private:
-  cv::Mat dx_, dy_, dxx_, dxy_, dyy_, response_, dilated_, occupied_;
+  cv::Mat dx_, dy_, dxx_, dxy_, dyy_, sxx_, sxy_, syy_, response_, occupied_;
+  BoxFilter box_;
   std::vector<std::pair<float, int>> candidates_;  // response, pixel index
   std::vector<cv::Point> blocked_;                 // offsets closer than the minimum distance
   double blocked_for_ = -1;                        // the distance blocked_ was made for
