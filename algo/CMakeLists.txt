@@ -14,8 +14,9 @@ add_library(diminish_algo STATIC
   model/model_store.cpp
   model/model_export.cpp
 )
-# Its per-row loops are written for the vectorizer (pmaxub / pminub), which -O2 leaves scalar.
-set_source_files_properties(core/square_morphology.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+# Their per-row loops are written for the vectorizer (pmaxub / pminub, the box sums' column
+# updates), which -O2 leaves scalar. Element-wise loops: no reordering of sums, the same results.
+set_source_files_properties(core/square_morphology.cpp core/box_filter.cpp PROPERTIES COMPILE_OPTIONS "-O3")
 target_link_libraries(diminish_algo PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE PkgConfig::SQLITE3 Threads::Threads)
 target_include_directories(diminish_algo SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 

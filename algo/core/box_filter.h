@@ -18,8 +18,15 @@ class BoxFilter {
   // around each pixel. src: CV_32FC1, at least radius + 1 pixels each way, else cv::boxFilter is used.
   void apply(const cv::Mat& src, cv::Mat& dst, int radius, bool normalize);
 
+  // dst (CV_8UC1, src's size; created as above) = the mean of src (CV_8UC1) over the window,
+  // rounded to the nearest: what cv::blur computes with BORDER_REPLICATE, that is borders
+  // replicated at the edges of src's whole image, and where src is a view, the pixels around it
+  // read from the image it is a view of (as OpenCV's filters do). src and dst must not overlap.
+  void meanReplicate(const cv::Mat& src, cv::Mat& dst, int radius);
+
  private:
-  std::vector<double> columns_;  // per column: the sum over the window's rows
+  std::vector<double> columns_;     // per column: the sum over the window's rows
+  std::vector<int> int_columns_;    // the same for meanReplicate, over the view's columns +- radius
 };
 
 }  // namespace diminish

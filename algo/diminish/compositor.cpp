@@ -74,9 +74,10 @@ void RoiCompositor::buildMask(const std::vector<CylinderRoi>& rois, const WorldT
   const cv::Rect dilate_bounds = grown(roi_bounds_, r, size);
   cv::Mat dilated = dilated_(dilate_bounds);  // mask_ is 0 around the bounds: the same as dilating it whole
   morphology_.dilate(mask_(dilate_bounds), dilated, r);
-  // Replicating the border keeps alpha at 255 where the ROI touches the image's edge.
-  cv::blur(dilated_(blend_bounds_), alpha_(blend_bounds_), cv::Size(2 * r + 1, 2 * r + 1), cv::Point(-1, -1),
-           cv::BORDER_REPLICATE);
+  // Replicating the border keeps alpha at 255 where the ROI touches the image's edge. What
+  // cv::blur computes, on kept buffers (cv::blur builds a filter engine, and allocates, each call).
+  cv::Mat alpha = alpha_(blend_bounds_);
+  box_filter_.meanReplicate(dilated_(blend_bounds_), alpha, r);
 }
 
 void RoiCompositor::checkImages(const cv::Mat& live_bgr, const cv::Mat& ibr_bgra, const char* who) const {

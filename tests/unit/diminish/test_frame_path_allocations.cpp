@@ -35,8 +35,9 @@ constexpr int kCaptureEnd = 56;
 // first; 40,420 after the LK shares and the LM refinement of our own; 25,097 with our EPnP +
 // RANSAC (pnp_ransac.h) on the frame path; 20,201 with the stale-model check's box filters our own;
 // 16,607 with the masks' square dilations and erosions our own (square_morphology.h); 12,998 with
-// the Harris corners' 3x3 sums on kept buffers and their non-maximum test without a dilated copy.
-constexpr uint64_t kMaxAllocations = 14'000;
+// the Harris corners' 3x3 sums on kept buffers and their non-maximum test without a dilated copy;
+// 12,233 with the ROI alpha's blur our own (BoxFilter::meanReplicate).
+constexpr uint64_t kMaxAllocations = 13'500;
 
 // 56, 57, ..., 79, 78, ..., 57, 56, 57, ...: the index of the n-th frame fed.
 size_t pingPong(size_t n, size_t count) {
