@@ -253,7 +253,14 @@ TEST(DaemonWeb, BadHttpIsRefusedAndTheDaemonKeepsGoing) {
     ::close(fd);
   }
   EXPECT_EQ(closed, int(slow.size())) << "slow clients left open";
-  EXPECT_EQ(get(port, "/healthz").status, 200) << "the page answers again once they are gone";
+  // The page answers again once they are gone: within seconds, not necessarily at the first try.
+  // libmicrohttpd frees a closed connection's slot on its own thread after the close the client
+  // saw, so a request sent at once may still find the limits taken (CI, a loaded machine: no reply).
+  int health = 0;
+  for (const auto deadline = std::chrono::steady_clock::now() + 10s; std::chrono::steady_clock::now() < deadline;
+       std::this_thread::sleep_for(200ms))
+    if ((health = get(port, "/healthz").status) == 200) break;
+  EXPECT_EQ(health, 200) << "the page does not answer again once they are gone";
   EXPECT_TRUE(daemon.running());
   EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
 }
