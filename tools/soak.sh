@@ -42,9 +42,10 @@
 # A sampler reads the daemon every 10 s: VmRSS and Threads from /proc/PID/status, the number of
 # entries in /proc/PID/fd, and from `diminishctl --json status` the state, source.frames_processed,
 # frames_dropped, source.latency (p50, p99 over the last 512 frames), source.texture_bytes and
-# memory.heap_in_use_bytes / heap_free_bytes (live and free heap: RSS that grows while the heap in use
-# stays flat is memory freed but still resident, not a leak): OUT/samples.csv. What the driver did, with each command's exit status: OUT/events.csv. The
-# daemon's log: OUT/diminishd.log; the subscribe clients' events: OUT/subscribe.jsonl.
+# memory.heap_in_use_bytes / heap_free_bytes (live and free heap: RSS that grows while the heap in
+# use stays flat is memory freed but still resident, not a leak): OUT/samples.csv. What the driver
+# did, with each command's exit status: OUT/events.csv. The daemon's log: OUT/diminishd.log; the
+# subscribe clients' events: OUT/subscribe.jsonl.
 #
 # At the end it stops the daemon with SIGTERM and checks (OUT/summary.md, and stdout):
 #   rss         the median RSS of the last minute is at most 2% above the median of the first
