@@ -92,6 +92,11 @@ CREATE TABLE keyframe_features (
 ) STRICT;
 )sql",
      nullptr},
+    {5, "how the camera moved while capturing (still cameras)",
+     R"sql(
+ALTER TABLE model ADD COLUMN camera_motion TEXT;
+)sql",
+     nullptr},
 };
 
 void exec(sqlite3* db, const std::string& sql, const std::string& what) {

@@ -370,6 +370,8 @@ void bindIntrinsics(Statement& statement, int first, const CameraIntrinsics& c) 
   for (int i = 0; i < 8; ++i) statement.bind(first + 6 + i, c.distortion[i]);
 }
 
+bool isKnownCameraMotion(const std::string& motion) { return motion == "parallax" || motion == "still"; }
+
 bool isKnownScaleConvention(const std::string& convention) {
   return convention == "median-depth" || convention == "metre" || convention == "dataset";
 }
@@ -377,6 +379,8 @@ bool isKnownScaleConvention(const std::string& convention) {
 std::string metadataProblem(const ModelMetadata& metadata) {
   if (!isKnownScaleConvention(metadata.scale_convention))
     return "unknown scale convention '" + metadata.scale_convention + "' (median-depth, metre or dataset)";
+  if (!isKnownCameraMotion(metadata.camera_motion))
+    return "unknown camera motion '" + metadata.camera_motion + "' (parallax or still)";
   if (!std::isfinite(metadata.metres_per_unit) || metadata.metres_per_unit < 0)
     return "metres_per_unit is not a finite non-negative number";
   if (metadata.calibration && !metadata.calibration->validationError().empty())
@@ -423,7 +427,7 @@ void updateMetadataRow(sqlite3* db, const std::string& path, const ModelMetadata
                    "scale_convention = ?4, metres_per_unit = ?5, calib_width = ?6, calib_height = ?7, "
                    "calib_fx = ?8, calib_fy = ?9, calib_cx = ?10, calib_cy = ?11, calib_k1 = ?12, calib_k2 = ?13, "
                    "calib_p1 = ?14, calib_p2 = ?15, calib_k3 = ?16, calib_k4 = ?17, calib_k5 = ?18, calib_k6 = ?19, "
-                   "calibration_id = ?20 WHERE id = 1");
+                   "calibration_id = ?20, camera_motion = ?21 WHERE id = 1");
   update.bind(1, metadata.created_utc);
   update.bind(2, metadata.software_version);
   update.bind(3, metadata.camera_identity);
@@ -437,6 +441,7 @@ void updateMetadataRow(sqlite3* db, const std::string& path, const ModelMetadata
     update.bindNull(20);
   else
     update.bind(20, metadata.calibration_id);
+  update.bind(21, metadata.camera_motion);
   update.step();
 }
 
@@ -620,7 +625,7 @@ ModelMetadata ModelStore::readMetadata() const {
   Statement row(db_, path_,
                 "SELECT created_utc, software_version, camera_identity, scale_convention, metres_per_unit, "
                 "calib_width, calib_height, calib_fx, calib_fy, calib_cx, calib_cy, calib_k1, calib_k2, calib_p1, "
-                "calib_p2, calib_k3, calib_k4, calib_k5, calib_k6, (SELECT count(*) FROM model), calibration_id FROM model");
+                "calib_p2, calib_k3, calib_k4, calib_k5, calib_k6, (SELECT count(*) FROM model), calibration_id, camera_motion FROM model");
   if (!row.step()) fail("metadata: the model table has no row");
   if (row.integer(19) != 1) fail("metadata: the model table has more than one row");
   ModelMetadata metadata;
@@ -639,6 +644,7 @@ ModelMetadata ModelStore::readMetadata() const {
     if (!size_problem.empty()) fail("metadata: calibration " + size_problem);
   }
   if (!row.isNull(20)) metadata.calibration_id = row.text(20);
+  if (!row.isNull(21)) metadata.camera_motion = row.text(21);  // NULL: written before format 5
   const std::string problem = metadataProblem(metadata);
   if (!problem.empty()) fail("metadata: " + problem);
   return metadata;

@@ -61,6 +61,10 @@ struct ModelMetadata {
   // "metre", or "dataset" (the source dataset's own units).
   std::string scale_convention = "dataset";
   double metres_per_unit = 0;      // 0 when unknown
+  // How the camera moved while capturing (format 5): "parallax" (it moved: structure from motion,
+  // the paper's model) or "still" (it did not: one keyframe on a plane, algo/capture/still_camera.h).
+  // Models before format 5 are "parallax".
+  std::string camera_motion = "parallax";
 };
 
 // A region of interest shaped as an upright cylinder around the object to diminish, in model

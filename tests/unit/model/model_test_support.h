@@ -152,6 +152,7 @@ inline ModelMetadata sampleMetadata() {
   metadata.calibration = calibration;
   metadata.scale_convention = "median-depth";
   metadata.metres_per_unit = 0.75;
+  metadata.camera_motion = "still";  // not the default: the round trip must carry it
   return metadata;
 }
 

@@ -36,6 +36,7 @@ void expectFixtureContents(const ModelStore& store) {
   EXPECT_EQ(model.metadata.software_version, "0.0.9");
   EXPECT_EQ(model.metadata.camera_identity, "fixture-camera");
   EXPECT_EQ(model.metadata.scale_convention, "metre");
+  EXPECT_EQ(model.metadata.camera_motion, "parallax");  // format 5's column is NULL: a moving camera
   EXPECT_EQ(model.metadata.metres_per_unit, 1.0);
   ASSERT_TRUE(model.metadata.calibration);
   EXPECT_EQ(model.metadata.calibration->fx, 20.0);

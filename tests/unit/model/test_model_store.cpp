@@ -28,6 +28,7 @@ void expectSameModel(const TexturedModel& expected, const TexturedModel& actual)
   EXPECT_EQ(actual.metadata.calibration, expected.metadata.calibration);
   EXPECT_EQ(actual.metadata.scale_convention, expected.metadata.scale_convention);
   EXPECT_EQ(actual.metadata.metres_per_unit, expected.metadata.metres_per_unit);
+  EXPECT_EQ(actual.metadata.camera_motion, expected.metadata.camera_motion);
   ASSERT_EQ(actual.keyframes.size(), expected.keyframes.size());
   for (size_t i = 0; i < expected.keyframes.size(); ++i) expectSameKeyframe(expected.keyframes[i], actual.keyframes[i]);
   EXPECT_EQ(actual.vertices, expected.vertices);
@@ -200,6 +201,13 @@ TEST(ModelStore, WritersValidateTheirInput) {
   ModelMetadata bad;
   bad.scale_convention = "furlongs";
   EXPECT_THROW(store.writeMetadata(bad), ModelError);
+  ModelMetadata wobbly;
+  wobbly.camera_motion = "wobbly";  // parallax or still
+  EXPECT_THROW(store.writeMetadata(wobbly), ModelError);
+  ModelMetadata still;
+  still.camera_motion = "still";
+  store.writeMetadata(still);
+  EXPECT_EQ(store.readMetadata().camera_motion, "still");
   EXPECT_THROW(store.writeSceneUp(Eigen::Vector3d::Zero()), ModelError);
   CylinderRoi roi;
   roi.radius = 0;
