@@ -27,6 +27,7 @@ add_library(diminish_capture STATIC
   capture/feature_tracking.cpp
   capture/two_view_geometry.cpp
   capture/bootstrapper.cpp
+  capture/still_camera.cpp
   capture/mesh_builder.cpp
   capture/map_growth.cpp
   capture/capture_session.cpp

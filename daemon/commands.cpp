@@ -203,12 +203,8 @@ void Daemon::stopCapture(Reply reply) {
   setMode(Mode::Building);
   engine_->setMode(EngineMode::Passthrough);
   engine_->stopCapture([this, reply](std::shared_ptr<CaptureSession> session) {
-    if (!session || session->model().keyframes.empty()) {
-      const std::string why = !session ? "no capture session"
-                                       : "the capture never bootstrapped" +
-                                             (session->bootstrapper().failures().empty()
-                                                  ? std::string(" (the camera did not move enough)")
-                                                  : ": " + session->bootstrapper().failures().back());
+    if (!session || !session->noModelReason().empty()) {
+      const std::string why = !session ? "no capture session" : session->noModelReason();
       capture_.reset();
       setMode(model_ ? Mode::Ready : Mode::Idle);
       return reply.error(why);
@@ -428,6 +424,7 @@ void Daemon::modelInfo(const std::string& requested, Reply reply) {
               {"software_version", m.software_version},
               {"camera_identity", m.camera_identity},
               {"scale_convention", m.scale_convention},
+              {"camera_motion", m.camera_motion},
               {"keyframes", store.keyframeCount()},
               {"vertices", store.readVertices().size()},
               {"triangles", store.readTriangles().size()},

@@ -46,7 +46,8 @@ CylinderRoi roiFromJson(const json& j) {
 json captureProgressToJson(const CaptureProgress& p, uint64_t frames) {
   return {{"phase", toString(p.state)},     {"frames", frames},       {"keyframes", p.keyframes},
           {"vertices", p.vertices},         {"triangles", p.triangles}, {"coverage", p.coverage},
-          {"view_range_deg", p.view_range_deg}, {"median_error_px", p.median_error_px}, {"message", p.message}};
+          {"view_range_deg", p.view_range_deg}, {"median_error_px", p.median_error_px}, {"message", p.message},
+          {"camera_motion", p.camera_motion},   {"still_frames", p.still_frames}};
 }
 
 }  // namespace diminish::daemon

@@ -33,6 +33,11 @@ struct CaptureOptions {
   double max_reprojection_px = 2.0;     // culling of triangulated points
   int min_points = 50;                  // triangulated points a bootstrap needs
 
+  // ---- Still camera (no parallax: algo/capture/still_camera.h) ----
+  double still_max_shift_px = 1.0;      // median corner motion since the still run began
+  int min_still_frames = 10;            // a still run this long makes a still-camera model
+  int max_still_frames_kept = 31;       // frames whose per-pixel median is the keyframe
+
   // ---- Mesh culling (3.2, beyond the paper) ----
   double min_triangle_angle_deg = 6;    // smallest interior angle (degenerate slivers)
   double max_edge_fraction = 0.25;      // longest edge, as a fraction of the image diagonal

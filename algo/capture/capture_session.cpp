@@ -4,6 +4,7 @@
 #include <cmath>
 #include <numeric>
 #include <sstream>
+#include <stdexcept>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
@@ -67,6 +68,7 @@ CaptureSession::CaptureSession(const CameraIntrinsics& intrinsics, const Capture
       sink_(std::move(sink)),
       culling_(MeshCulling::from(options, intrinsics)),
       bootstrapper_(intrinsics, options),
+      still_(options),
       tracker_(options),
       growth_(intrinsics, options) {
   model_.metadata.scale_convention = "median-depth";
@@ -117,6 +119,7 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
   pyramids_[current_].build(grey, options_);
 
   if (state_ == CaptureState::Bootstrapping) {
+    still_.feed(frame.image, grey, pyramids_[current_], pyramids_[previous], frame.timestamp_ns);
     const BootstrapUpdate update = bootstrapper_.feed(frame.image, grey, pyramids_[current_], pyramids_[previous],
                                                       progress.frame_index, frame.timestamp_ns);
     progress.message = update.message;
@@ -125,11 +128,17 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
       initialiseModel(bootstrapper_.result());
       state_ = CaptureState::Tracking;
       bootstrap_frame_ = progress.frame_index;
+    } else if (still_.isStill()) {
+      progress.camera_motion = "still";
+      progress.message = "still camera: " + std::to_string(still_.runFrames()) +
+                         " frames without motion (stop the capture to build a still-camera model)";
     }
+    progress.still_frames = still_.runFrames();
   } else {
     trackFrame(frame, grey, progress);
   }
   ++frame_count_;
+  if (state_ != CaptureState::Bootstrapping) progress.camera_motion = "parallax";
   fillCounts(progress);
   progress.state_changed = before != state_;
   return progress;
@@ -451,8 +460,39 @@ void CaptureSession::trackFrame(const ImageFrame& frame, const cv::Mat& grey, Ca
   if (progress.keyframe_refusal.empty()) insertKeyframe(frame, grey, progress);
 }
 
+std::string CaptureSession::noModelReason() const {
+  if (!model_.keyframes.empty() || still_.isStill()) return "";
+  const auto& failures = bootstrapper_.failures();
+  const std::string last = failures.empty() ? "" : failures.back();
+  // Which of the three the capture came nearest to, and what to do about it.
+  std::string nearest;
+  if (last.find("triangulation angle") != std::string::npos)
+    nearest = "it looks like a camera that only turned (pan or tilt), which is not supported: move the camera sideways";
+  else if (still_.runFrames() * 2 >= options_.min_still_frames)
+    nearest = "it was nearly a still camera: keep the camera fixed for " + std::to_string(options_.min_still_frames) +
+              " frames";
+  else
+    nearest = "keep the camera fixed for " + std::to_string(options_.min_still_frames) +
+              " frames (a still-camera model) or move it sideways (a moving-camera model)";
+  return "the capture never bootstrapped" +
+         (last.empty() ? std::string(" (the camera did not move enough for parallax)") : ": " + last) +
+         "; nor was the camera still at its end: " + still_.notStillReason() + "; " + nearest;
+}
+
 CaptureSummary CaptureSession::finish() {
   CaptureSummary summary;
+  if (model_.keyframes.empty()) {
+    if (!still_.isStill()) throw std::logic_error("CaptureSession::finish: " + noModelReason());
+    const size_t kept = still_.keptFrames().size();
+    model_ = buildStillModel(still_.keptFrames(), intrinsics_, still_.lastTimestampNs());
+    summary.vertices = model_.vertices.size();
+    summary.triangles = model_.triangles.size();
+    summary.keyframes = model_.keyframes.size();
+    summary.message = "still camera: 1 keyframe, the median of " + std::to_string(kept) + " of the last " +
+                      std::to_string(still_.runFrames()) + " frames, on a plane of " + std::to_string(summary.vertices) +
+                      " vertices";
+    return summary;
+  }
   if (options_.bundle_adjustment && model_.keyframes.size() >= 2) {
     BundleOptions ba;
     ba.max_iterations = options_.ba_max_iterations;

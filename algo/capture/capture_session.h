@@ -22,6 +22,7 @@
 #include "algo/capture/feature_tracking.h"
 #include "algo/capture/map_growth.h"
 #include "algo/capture/mesh_builder.h"
+#include "algo/capture/still_camera.h"
 #include "algo/core/image_frame.h"
 #include "algo/model/textured_model.h"
 
@@ -44,6 +45,10 @@ struct CaptureProgress {
   double median_flow_px = 0;     // image motion since the previous frame
   std::string message;           // bootstrap status, why tracking was lost, what happened
   std::string keyframe_refusal;  // why this tracked frame did not become a keyframe
+  // How the camera moves: "parallax" once bootstrapped; before that "still" while the still run
+  // is long enough for a still-camera model (still_frames), else "moving".
+  std::string camera_motion = "moving";
+  int still_frames = 0;
   std::optional<WorldToCamera> pose;
 };
 
@@ -68,7 +73,12 @@ class CaptureSession {
   CaptureSession(const CameraIntrinsics& intrinsics, const CaptureOptions& options, KeyframeSink sink = {});
 
   CaptureProgress feed(const ImageFrame& frame);
-  // Bundle adjustment (when enabled), then the fans and metadata. Call once, at the end.
+  // Why finish() would give no model, in words; empty when it gives one (the capture bootstrapped,
+  // or it ended with the camera still: a still-camera model).
+  std::string noModelReason() const;
+  // Bundle adjustment (when enabled), then the fans and metadata; for a capture that never
+  // bootstrapped but ended still, the still-camera model (buildStillModel). Call once, at the end,
+  // and only when noModelReason() is empty (else std::logic_error).
   CaptureSummary finish();
 
   CaptureState state() const { return state_; }
@@ -103,6 +113,7 @@ class CaptureSession {
   KeyframeSink sink_;
   MeshCulling culling_;
   Bootstrapper bootstrapper_;
+  StillCameraMonitor still_;
   LkTracker tracker_;
   MapGrowth growth_;
   CaptureState state_ = CaptureState::Bootstrapping;

@@ -36,6 +36,9 @@ diminish_add_test(test_capture_unit SOURCES capture/test_capture_unit.cpp LABELS
 target_link_libraries(test_capture_unit PRIVATE diminish_capture diminish_eval)
 diminish_add_test(test_capture_synthetic SOURCES capture/test_capture_synthetic.cpp LABELS unit)
 target_link_libraries(test_capture_synthetic PRIVATE diminish_capture diminish_eval diminish_synth)
+# Still cameras (issue 20): the monitor, the median, the model, on the ViSP cube's still part.
+diminish_add_test(test_still_camera SOURCES capture/test_still_camera.cpp LABELS unit)
+target_link_libraries(test_still_camera PRIVATE diminish_capture diminish_eval)
 diminish_add_test(test_capture_cli SOURCES capture/test_capture_cli.cpp LABELS data)
 add_dependencies(test_capture_cli diminish)
 add_subdirectory(diminish)

@@ -211,24 +211,24 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
       std::cout << "\n";
     }
   }
-  if (session.model().keyframes.empty()) {
-    const auto& failures = session.bootstrapper().failures();
-    throw Failed("bootstrap failed after " + std::to_string(frames) + " frames: " +
-                 (failures.empty() ? "the sequence ended before the camera moved enough" : failures.back()) +
-                 "; no model written");
-  }
+  if (const std::string why = session.noModelReason(); !why.empty())
+    throw Failed("no model after " + std::to_string(frames) + " frames: " + why + "; no model written");
   const CaptureSummary summary = session.finish();
-  if (summary.bundle.ran) {
+  if (summary.bundle.ran || !store) {  // refined poses, or a still camera's model (made at the end)
     store.reset();  // the refined poses replace the ones stored while capturing
     writeWholeModel(session.model(), a.output, camera);
   } else {
     store->writeGeometry(session.model().vertices, session.model().triangles);
     store->writeColourRatios(session.model().colour_ratios);
   }
-  std::cout << "capture: " << summary.message << "; bootstrap at frame " << session.bootstrapFrame() << ", "
-            << session.trackedFrames() << " of " << frames << " frames tracked, median error (all tracked points) "
-            << fixed(session.medianErrorAllFrames()) << " px\n";
+  if (session.model().metadata.camera_motion == "still")
+    std::cout << "capture: " << summary.message << " (no parallax in " << frames << " frames: a still-camera model)\n";
+  else
+    std::cout << "capture: " << summary.message << "; bootstrap at frame " << session.bootstrapFrame() << ", "
+              << session.trackedFrames() << " of " << frames << " frames tracked, median error (all tracked points) "
+              << fixed(session.medianErrorAllFrames()) << " px\n";
   stats["mode"] = "live";
+  stats["camera_motion"] = session.model().metadata.camera_motion;
   stats["frames"] = frames;
   stats["bootstrap_frame"] = session.bootstrapFrame();
   stats["tracked_frames"] = session.trackedFrames();

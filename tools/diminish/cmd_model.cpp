@@ -111,6 +111,7 @@ json modelInfo(const ModelStore& store) {
   info["calibration_id"] = metadata.calibration_id.empty() ? json(nullptr) : json(metadata.calibration_id);
   if (!metadata.calibration_id.empty()) info["calibration_stored"] = storedCalibrationInfo(metadata.calibration_id);
   info["scale_convention"] = metadata.scale_convention;
+  info["camera_motion"] = metadata.camera_motion;
   info["metres_per_unit"] = metadata.metres_per_unit;
   info["keyframes"] = records.size();
   info["image_sizes"] = sizes;
@@ -173,6 +174,8 @@ void printInfo(const json& info) {
     std::printf("scale           %s, %g m per unit\n", info["scale_convention"].get<std::string>().c_str(), metres);
   else
     std::printf("scale           %s, metres per unit unknown\n", info["scale_convention"].get<std::string>().c_str());
+  std::printf("camera motion   %s\n", info["camera_motion"] == "still" ? "still (one keyframe on a plane: a fixed camera)"
+                                                                        : "parallax (a moving camera)");
   std::printf("keyframes       %zu\n", info["keyframes"].get<size_t>());
   std::printf("  image sizes   %s\n", counts(info["image_sizes"]).c_str());
   std::printf("  image codecs  %s\n", counts(info["image_codecs"]).c_str());

@@ -25,11 +25,8 @@ CapturedModel captureFromSource(hal::CameraSource& source, const CameraIntrinsic
     session.feed(frame);
     ++out.frames;
   }
-  if (session.model().keyframes.empty()) {
-    const auto& failures = session.bootstrapper().failures();
-    throw std::runtime_error("the capture never bootstrapped in " + std::to_string(out.frames) + " frames: " +
-                             (failures.empty() ? "the camera did not move enough" : failures.back()));
-  }
+  if (const std::string why = session.noModelReason(); !why.empty())
+    throw std::runtime_error("no model from " + std::to_string(out.frames) + " capture frames: " + why);
   const CaptureSummary summary = session.finish();
   out.model = session.model();
   out.model.metadata.scale_convention = "median-depth";

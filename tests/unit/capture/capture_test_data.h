@@ -78,7 +78,8 @@ struct LiveRun {
   double seconds_tracking = 0;
 };
 
-inline LiveRun runLive(CaptureSession& session, const Sequence& seq, int end = -1) {
+// Feeds frames [0, end) (all when end < 0), then finish() unless `finish` is false.
+inline LiveRun runLive(CaptureSession& session, const Sequence& seq, int end = -1, bool finish = true) {
   LiveRun run;
   const int n = end < 0 ? int(seq.images.size()) : std::min(end, int(seq.images.size()));
   for (int i = 0; i < n; ++i) {
@@ -89,7 +90,7 @@ inline LiveRun runLive(CaptureSession& session, const Sequence& seq, int end = -
     frame.timestamp_ns = int64_t(i) * 33'333'333;
     run.progress.push_back(session.feed(frame));
   }
-  run.summary = session.finish();
+  if (finish) run.summary = session.finish();
   return run;
 }
 

@@ -1,5 +1,5 @@
 // `diminish capture` end to end: refuses without intrinsics, writes a model that verifies and
-// exports, never writes one for a still camera.
+// exports; a still camera's model (issue 20), and no model for a camera neither still nor moved enough.
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -49,12 +49,29 @@ TEST(CaptureCli, CapturesTheCubeIntoAModelThatVerifiesAndExports) {
   EXPECT_NE(again.output.find("--overwrite"), std::string::npos) << again.output;
 }
 
-TEST(CaptureCli, StillCameraWritesNoModel) {
+TEST(CaptureCli, StillCameraWritesAStillCameraModel) {
   const std::string mbt = std::string(DIMINISH_VISP_IMAGES_DIR) + "/mbt";
   if (!fs::exists(mbt + "/cube.xml")) GTEST_SKIP() << "visp-images-data mbt/cube not installed";
+  // A fixed camera watching a hand move a box (issue 20): no parallax, a still-camera model.
   const fs::path model = scratch("desk.t3dm");
-  const Ran r = run("capture " + mbt + "/cube --visp-xml " + mbt + "/cube.xml -q -o " + model.string());
+  const Ran r = run("capture " + mbt + "/cube --visp-xml " + mbt + "/cube.xml -q --overwrite -o " + model.string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("still camera: 1 keyframe"), std::string::npos) << r.output;
+  const Ran info = run("model info " + model.string());
+  EXPECT_NE(info.output.find("camera motion   still"), std::string::npos) << info.output;
+  EXPECT_NE(info.output.find("keyframes       1\n"), std::string::npos) << info.output;
+  EXPECT_EQ(run("model verify " + model.string()).status, 0);
+}
+
+TEST(CaptureCli, ACameraThatMovesWithoutParallaxWritesNoModel) {
+  // Frames 17-21 of the cube: the camera has begun to move (not still) but not far enough to
+  // bootstrap. Nothing is written, and the message says what the capture lacked.
+  const fs::path model = scratch("moving.t3dm");
+  fs::remove(model);
+  const Ran r = run("capture " + kCube + "/images --intrinsics " + kCube + "/intrinsics.txt --start 17 --end 22 -q -o " +
+                    model.string());
   EXPECT_NE(r.status, 0);
-  EXPECT_NE(r.output.find("too little parallax"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("nor was the camera still at its end"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("no model written"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(model));
 }

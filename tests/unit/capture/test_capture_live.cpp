@@ -67,22 +67,30 @@ TEST(CaptureLive, Kitti07FastForwardMotionAndTurns) {
   expectLiveTargets(session, run, seq, 0.01);
 }
 
-TEST(CaptureLive, StillCameraIsRefusedWithTooLittleParallax) {
+TEST(CaptureLive, StillCameraBootstrapsNothingAndEndsAsAStillCameraModel) {
   const Sequence seq = mbtCube();
   if (seq.images.size() < 200) GTEST_SKIP() << "visp-images-data mbt/cube not installed";
   std::vector<size_t> sunk;
   CaptureSession session(seq.intrinsics, CaptureOptions{}, [&](const Keyframe&, size_t i) { sunk.push_back(i); });
-  const LiveRun run = runLive(session, seq);
+  const LiveRun run = runLive(session, seq, -1, false);
   for (const auto& p : run.progress) ASSERT_EQ(p.state, CaptureState::Bootstrapping) << "frame " << p.frame_index;
   EXPECT_TRUE(sunk.empty());
-  EXPECT_TRUE(session.model().keyframes.empty());
-  EXPECT_TRUE(session.model().vertices.empty());
+  EXPECT_TRUE(session.model().keyframes.empty()) << "no structure from motion without parallax";
   const auto& failures = session.bootstrapper().failures();
   ASSERT_GE(failures.size(), 3u) << "it must keep retrying from new initial frames";
-  for (const auto& m : failures) {
-    std::printf("mbt: %s\n", m.c_str());
-    EXPECT_NE(m.find("too little parallax"), std::string::npos) << m;
-  }
+  for (const auto& m : failures) EXPECT_NE(m.find("too little parallax"), std::string::npos) << m;
+  // The camera never moved: still from the first frame to the last.
+  EXPECT_EQ(run.progress.back().camera_motion, "still");
+  EXPECT_EQ(run.progress.back().still_frames, int(seq.images.size()));
+  ASSERT_EQ(session.noModelReason(), "");
+  const CaptureSummary summary = session.finish();
+  const TexturedModel& model = session.model();
+  EXPECT_EQ(model.metadata.camera_motion, "still");
+  ASSERT_EQ(model.keyframes.size(), 1u);
+  EXPECT_EQ(summary.keyframes, 1u);
+  EXPECT_LT((model.keyframes[0].pose.rotation - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  EXPECT_EQ(model.keyframes[0].image.size(), cv::Size(seq.intrinsics.width, seq.intrinsics.height));
+  EXPECT_EQ(model.fans.size(), model.vertices.size());
 }
 
 TEST(CaptureLive, MapGrowthCoversMoreOfKitti) {
