@@ -376,6 +376,13 @@ void Relocalizer::build(const TexturedModel& model) {
     point.assign(va.keypoints.size(), Eigen::Vector3d::Zero());
     placed.assign(va.keypoints.size(), 0);
     for (size_t i = 0; i < va.keypoints.size(); ++i) {
+      // A keyframe with no other keyframe near it (a still camera's model is one keyframe) cannot
+      // confirm its points in another view: the mesh's depth is all there is.
+      if (nearest.empty() && options_.relocalization_mesh_depth_points && finite(va.mesh_point[i])) {
+        point[i] = va.mesh_point[i];
+        placed[i] = 1;
+        continue;
+      }
       if (seen[i].empty()) continue;
       const cv::Point2f& xa = va.keypoints[i].pt;
       // Triangulated from all the views, once more from those that agree with it.

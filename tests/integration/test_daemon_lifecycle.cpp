@@ -191,5 +191,69 @@ TEST(DaemonLifecycle, CaptureSaveRestartDiminishSnapshot) {
   }
 }
 
+// A still camera (issue 20), through the socket alone: the cube's still frames 0-11 captured
+// (the progress says still), the still-camera model saved and reloaded, and a box pasted into the
+// still frames 12-16 diminished.
+TEST(DaemonLifecycle, AStillCameraIsCapturedSavedAndDiminished) {
+  if (!fs::is_directory(kCube)) GTEST_SKIP() << "no " << kCube << " (apt-get install visp-images-data)";
+  TempDir dir;
+  const std::string socket = dir.path() + "/ctl.sock";
+  const std::string state = dir.path() + "/state";
+  {
+    DaemonProcess daemon(daemonSettings(dir, kCube, "0:12"), dir.path() + "/daemon-1.log");
+    json status;
+    ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["source"]["open"] == true; }, std::chrono::seconds(60), &status))
+        << daemon.log();
+    ASSERT_EQ(ctl(socket, "capture start").rc, 0) << daemon.log();
+    ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["state"] == "ready"; }, std::chrono::seconds(300), &status))
+        << status.dump() << "\n" << daemon.log();
+    EXPECT_EQ(status["model"]["keyframes"].get<size_t>(), 1u) << status.dump();
+    ASSERT_EQ(ctl(socket, "model save still").rc, 0) << daemon.log();
+    const CtlResult info = ctl(socket, "model info still");
+    ASSERT_EQ(info.rc, 0) << context(daemon, info);
+    EXPECT_EQ(info.data["camera_motion"], "still") << info.output;
+    EXPECT_NE(daemon.log().find("still camera: 1 keyframe"), std::string::npos) << daemon.log();
+    EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
+  }
+  const std::string occluded = dir.path() + "/occluded";
+  {
+    const std::string command = std::string(DIMINISH_TEST_BIN_DIR "/diminish_occluded_sequence ") + shellQuote(kCube) + " " +
+                                shellQuote(kIntrinsics) + " " + shellQuote(state + "/models/still.t3dm") +
+                                " 12 17 200,170,50,60 " + shellQuote(occluded) + " 2>&1";
+    ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  }
+  json roi_file;
+  std::ifstream(occluded + "/roi.json") >> roi_file;
+  {
+    DaemonProcess daemon(daemonSettings(dir, occluded + "/occluded", ""), dir.path() + "/daemon-2.log");
+    json status;
+    ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["state"] == "ready"; }, std::chrono::seconds(120), &status))
+        << status.dump() << "\n" << daemon.log();
+    EXPECT_EQ(status["model"]["name"], "still");
+    ASSERT_EQ(ctl(socket, "roi set --rois " + shellQuote(roi_file["rois"].dump())).rc, 0) << daemon.log();
+    ASSERT_EQ(ctl(socket, "diminish on").rc, 0) << daemon.log();
+    ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["source"]["ended"] == true; }, std::chrono::seconds(300), &status))
+        << status.dump() << "\n" << daemon.log();
+    EXPECT_GE(status["diminish"]["frames_diminished"].get<int>(), 3) << status.dump();
+    const CtlResult shot = ctl(socket, "snapshot last");
+    ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
+    EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;
+    char name[32];
+    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(12 + shot.data["source_index"].get<int64_t>()));
+    const cv::Mat output = cv::imread(shot.data["output"].get<std::string>(), cv::IMREAD_UNCHANGED);
+    const cv::Mat input = cv::imread(shot.data["input"].get<std::string>(), cv::IMREAD_UNCHANGED);
+    const cv::Mat untouched = cv::imread(occluded + "/untouched/" + name, cv::IMREAD_GRAYSCALE);
+    const cv::Mat mask = cv::imread(occluded + "/mask/" + name, cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(output.empty() || input.empty() || untouched.empty() || mask.empty()) << name;
+    ASSERT_GT(cv::countNonZero(mask), 500) << "the box should cover part of frame " << name;
+    const double restored = maskedPsnr(output, untouched, mask), with_box = maskedPsnr(input, untouched, mask);
+    std::cout << "still camera, inside the box, frame " << name << ": output " << restored << " dB, input with the box "
+              << with_box << " dB\n";
+    EXPECT_GT(restored, 25.0);
+    EXPECT_GT(restored, with_box + 10.0);
+    EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
+  }
+}
+
 }  // namespace
 }  // namespace diminish::test

@@ -296,7 +296,7 @@ void addEvalCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("eval", "Diminished-reality quality on real sequences with a pasted 3D occluder");
   cmd->add_option("--sequence-file", a->sequence_files, "A sequence file (docs/eval.md); repeatable. Default: config/eval/*.toml")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--sequence", a->sequences, "Only the built-in sequences of these names (cube, kitti07, templeRing, dino); repeatable");
+  cmd->add_option("--sequence", a->sequences, "Only the built-in sequences of these names (cube, cube-still, kitti07, templeRing, dino); repeatable");
   cmd->add_option("--json", a->json_out, "Write the table as JSON to this file");
   cmd->add_option("--images", a->images, "Write one side-by-side picture per sequence into this folder");
   cmd->add_option("--max-width", a->max_width, "Downscale frames wider than this (large captures)")->capture_default_str();

@@ -392,6 +392,35 @@ LoadedSequence loadSequence(const SequenceFile& spec, int max_width) {
   return out;
 }
 
+namespace {
+
+// A still camera's model is its keyframe's camera frame with the plane at depth 1: the reference
+// maps into it through that frame's reference pose, scaled so that the reference points' median
+// depth there is 1 (where the plane is).
+eval::Similarity stillCameraSimilarity(const TexturedModel& model, const LoadedSequence& loaded,
+                                       const std::vector<Eigen::Vector3d>& reference_points, const SequenceFile& spec) {
+  const int64_t index = model.keyframes.front().timestamp_ns / kFrameIntervalNs;
+  if (index < 0 || index >= int64_t(loaded.frames.size()) || !loaded.frames[size_t(index)].reference)
+    throw std::runtime_error(spec.file.string() + ": reference: has no pose for frame " + std::to_string(index) +
+                             ", the still camera's keyframe");
+  const WorldToCamera& r = *loaded.frames[size_t(index)].reference;
+  std::vector<double> depths;
+  for (const Eigen::Vector3d& x : reference_points)
+    if (const double z = r.apply(x).z(); z > 0) depths.push_back(z);
+  if (depths.empty())
+    throw std::runtime_error(spec.file.string() + ": points: none in front of the still camera (frame " +
+                             std::to_string(index) + ")");
+  std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
+  const double depth = depths[depths.size() / 2];
+  eval::Similarity s;
+  s.scale = 1.0 / depth;
+  s.rotation = r.rotation;
+  s.translation = r.translation / depth;
+  return s;
+}
+
+}  // namespace
+
 PreparedBlock prepareBlock(const LoadedSequence& loaded, const FrameBlock& block, const Settings& config) {
   const SequenceFile& spec = loaded.spec;
   PreparedBlock p;
@@ -429,14 +458,19 @@ PreparedBlock prepareBlock(const LoadedSequence& loaded, const FrameBlock& block
       frame.timestamp_ns = i * kFrameIntervalNs;
       session.feed(frame);
     }
-    if (session.model().keyframes.empty()) throw std::runtime_error(p.name + ": the capture never bootstrapped");
+    if (const std::string why = session.noModelReason(); !why.empty()) throw std::runtime_error(p.name + ": " + why);
     const CaptureSummary summary = session.finish();
     p.model = std::make_shared<const TexturedModel>(session.model());
+    const std::vector<Eigen::Vector3d> reference_points = readColmapPoints(spec.points);
+    if (p.model->metadata.camera_motion == "still") {
+      s = stillCameraSimilarity(*p.model, loaded, reference_points, spec);
+      for (const Eigen::Vector3d& x : reference_points) points.push_back(s.apply(x));
+      p.model_note = "live capture of frames " + spec.capture.text() + ": " + summary.message;
+    } else {
     // The similarity from the reference frame into the model's, fitted on the capture frames only.
     // Camera centres alone leave the rotation loose about a nearly straight path, so a point
     // one scene depth along each optical axis is paired too (its length in model units from a
     // first fit on the centres).
-    const std::vector<Eigen::Vector3d> reference_points = readColmapPoints(spec.points);
     std::vector<Eigen::Vector3d> ref, est;
     // The keyframes carry the model's final frame (finish() bundle-adjusts them); their
     // timestamps name their frames.
@@ -470,6 +504,7 @@ PreparedBlock prepareBlock(const LoadedSequence& loaded, const FrameBlock& block
     }
     for (const Eigen::Vector3d& x : reference_points) points.push_back(s.apply(x));
     p.model_note = "live capture of frames " + spec.capture.text() + ": " + summary.message;
+    }
   }
   for (int64_t i = block.begin; i < block.end; ++i) {
     p.held.push_back(i);

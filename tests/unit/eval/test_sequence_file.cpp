@@ -43,7 +43,7 @@ bool haveSharedData() { return fs::exists(fs::path(DIMINISH_SHARED_DIR) / "data/
 
 TEST(SequenceFile, TheBuiltInFilesRead) {
   const auto files = builtInSequenceFiles();
-  ASSERT_EQ(files.size(), 4u);
+  ASSERT_EQ(files.size(), 5u);
   std::set<std::string> names;
   for (const fs::path& file : files) {
     const auto s = readSequenceFile(file, defaultPathVariables());
@@ -60,7 +60,7 @@ TEST(SequenceFile, TheBuiltInFilesRead) {
       EXPECT_FALSE(s->points.empty()) << file;
     }
   }
-  EXPECT_EQ(names, (std::set<std::string>{"cube", "kitti07", "templeRing", "dino"}));
+  EXPECT_EQ(names, (std::set<std::string>{"cube", "cube-still", "kitti07", "templeRing", "dino"}));
 }
 
 TEST(SequenceFile, ReadsEveryField) {
