@@ -49,8 +49,12 @@ struct Options {
   // denseKeyframes), at these sizes.
   std::vector<int> keyframes{400, 2000};
   std::vector<std::string> keyframe_sizes{"640x480", "1280x720@30"};
+  // Rows with a still camera's model (issue 20): frames 0..11 captured, 12..16 played.
+  std::vector<std::string> still_sizes{"640x480"};
   int capture_end = 56;
 };
+
+constexpr int kStillCaptureEnd = 12, kStillEnd = 17;  // the cube's camera is still until frame 17
 
 struct Percentiles {
   double median = 0, p99 = 0;
@@ -216,6 +220,8 @@ std::vector<Keyframe> denseKeyframes(const TexturedModel& captured, int count, c
 void runBench(const Options& o) {
   for (const std::string& text : o.sizes) parseSize(text);  // a bad size is refused before the capture
   for (const std::string& text : o.keyframe_sizes) parseSize(text);
+  for (const std::string& text : o.still_sizes)
+    if (text != "none") parseSize(text);
   mallopt(M_MMAP_THRESHOLD, 256 << 20);  // keep big buffers off mmap: no page faults per frame
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   const fs::path cube_dir = fs::path(DIMINISH_VISP_IMAGES_DIR) / "cube";
@@ -255,7 +261,8 @@ void runBench(const Options& o) {
               "arrive meanwhile pass through (diminish.background_* settings). Large models: the captured keyframes plus IBR\n"
               "renders of the captured model between them along the capture path (jittered 0.5 deg, 0.5%%), which the\n"
               "relocalizer leaves out (they carry no features); layer uploads = keyframe images uploaded to the texture\n"
-              "cache per rendered frame (its budget: render.texture_budget_mib).\n",
+              "cache per rendered frame (its budget: render.texture_budget_mib). Still rows: a still camera's model (one\n"
+              "keyframe on a plane) captured on the still frames 0..11, frames 12..16 played.\n",
               info.gl_renderer.c_str(), info.gl_version.c_str(), o.capture_end, o.fps, o.frames, captured.keyframes.size(),
               captured.vertices.size());
   std::printf("\n| size | model keyframes | run | latency | throughput fps | dropped | of them after a tracked frame | diminished | lost | layer uploads / frame |\n"
@@ -265,14 +272,16 @@ void runBench(const Options& o) {
     RunResult run;
   };
   std::vector<StageRow> stage_rows;
-  const auto benchSize = [&](const std::string& text, const TexturedModel& model, const std::string& column) {
+  // One size, one model, the frames [first, last) of the cube played ping-pong.
+  const auto benchFrames = [&](const std::string& text, const TexturedModel& model, const std::string& column,
+                               const std::string& model_cell, size_t first, size_t last) {
     const SizeSpec spec = parseSize(text);
     const cv::Size size = spec.size;
     Options at_rate = o;
     if (spec.fps > 0) at_rate.fps = spec.fps;
     const CameraIntrinsics camera = native->resized(size.width, size.height);
     std::vector<cv::Mat> sequence;
-    for (size_t i = size_t(o.capture_end); i < frames.size(); ++i) {
+    for (size_t i = first; i < last; ++i) {
       cv::Mat up;
       cv::resize(frames[i], up, size, 0, 0, cv::INTER_LINEAR);
       sequence.push_back(up);
@@ -298,13 +307,16 @@ void runBench(const Options& o) {
       const Percentiles latency = percentiles(r.latency_ms);
       double uploads = 0;
       for (const RenderStats& stats : r.renders) uploads += stats.uploads;
-      std::printf("| %s | %zu | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu | %zu | %s |\n", text.c_str(),
-                  model.keyframes.size(), enabled ? "diminish" : "passthrough", latency.median, latency.p99,
+      std::printf("| %s | %s | %s | %.2f / %.2f | %.1f | %zu of %zu | %zu | %zu | %zu | %s |\n", text.c_str(),
+                  model_cell.c_str(), enabled ? "diminish" : "passthrough", latency.median, latency.p99,
                   double(r.processed) / r.seconds, r.dropped, r.delivered, r.dropped_tracking, r.diminished, r.lost,
                   enabled ? cv::format("%.2f", uploads / double(std::max<size_t>(1, r.renders.size()))).c_str() : "-");
       std::fflush(stdout);
       if (enabled) stage_rows.push_back({column, r});
     }
+  };
+  const auto benchSize = [&](const std::string& text, const TexturedModel& model, const std::string& column) {
+    benchFrames(text, model, column, std::to_string(model.keyframes.size()), size_t(o.capture_end), frames.size());
   };
   for (const std::string& text : o.sizes) {
     const SizeSpec spec = parseSize(text);
@@ -335,6 +347,25 @@ void runBench(const Options& o) {
         model.keyframes.push_back(std::move(up));
       }
       benchSize(text, model, text + ", " + std::to_string(count) + " kf");
+    }
+  }
+  // A still camera's model: the still frames before the camera moves, captured as a fixed camera
+  // would be, then the later still frames diminished.
+  if (!(o.still_sizes.size() == 1 && o.still_sizes.front() == "none")) {
+    CaptureSession still(*native, config.capture);
+    for (int i = 0; i < kStillCaptureEnd; ++i) {
+      ImageFrame f;
+      f.image = frames[size_t(i)];
+      f.sequence = uint64_t(i);
+      f.source_index = i;
+      still.feed(f);
+    }
+    if (const std::string why = still.noModelReason(); !why.empty())
+      throw std::runtime_error("the still part of the cube sequence: " + why);
+    still.finish();
+    for (const std::string& text : o.still_sizes) {
+      const SizeSpec spec = parseSize(text);
+      benchFrames(text, resizedModel(still.model(), spec.size), text + ", still", "1 (still)", kStillCaptureEnd, kStillEnd);
     }
   }
   // The paper's Table 1 layout: 393 fans, 423 keyframes, 640x512, a 2013 laptop GPU.
@@ -405,6 +436,7 @@ void addBenchRunCommand(CLI::App& bench) {
   cmd->add_option("--fps", o->fps, "Rate the camera thread delivers frames at")->check(CLI::Range(1.0, 1000.0))->capture_default_str();
   cmd->add_option("--keyframes", o->keyframes, "Also run with models of this many keyframes (the captured ones plus IBR renders between them along the capture path; none: --keyframes 0)")->capture_default_str();
   cmd->add_option("--keyframe-sizes", o->keyframe_sizes, "Frame sizes of the large-model rows")->capture_default_str();
+  cmd->add_option("--still-sizes", o->still_sizes, "Frame sizes of the still-camera rows (a still camera's model of frames 0-11, frames 12-16 played; none: --still-sizes none)")->capture_default_str();
   cmd->add_option("--sizes", o->sizes, "Frame sizes (the real frames upscaled), WIDTHxHEIGHT or WIDTHxHEIGHT@FPS for another rate than --fps")->capture_default_str();
   cmd->callback([o] {
     try {

@@ -1,4 +1,4 @@
-// `diminish bench run` as docs/diminish.md runs it, made small: every size and model row is
+// `diminish bench run` as docs/diminish.md runs it, made small: every size and model row (the still camera's too) is
 // printed, and every diminish row diminishes (a warm-up that never tracks, or a large model that
 // cannot be drawn, fails the command or leaves a row with nothing diminished). No time is checked.
 #include <cstdlib>
@@ -42,10 +42,10 @@ std::vector<std::string> row(const std::string& output, const std::string& prefi
 
 TEST(BenchRunCli, PrintsARowPerSizeAndModelAndEachDiminishes) {
   if (!fs::exists(kCube + "/image.0000.pgm")) GTEST_SKIP() << "visp-images-data is not installed";
-  const Ran r = run("bench run --frames 30 --fps 30 --sizes 384x288 --keyframes 40 --keyframe-sizes 384x288");
+  const Ran r = run("bench run --frames 30 --fps 30 --sizes 384x288 --keyframes 40 --keyframe-sizes 384x288 --still-sizes 384x288");
   if (r.status != 0 && r.output.find("no GPU context") != std::string::npos) GTEST_SKIP() << r.output;
   ASSERT_EQ(r.status, 0) << r.output;
-  for (const char* model : {"13", "40"}) {
+  for (const char* model : {"13", "40", "1 (still)"}) {
     const std::vector<std::string> passthrough = row(r.output, std::string("| 384x288 | ") + model + " | passthrough |");
     const std::vector<std::string> diminish = row(r.output, std::string("| 384x288 | ") + model + " | diminish |");
     ASSERT_EQ(passthrough.size(), 10u) << model << " keyframes:\n" << r.output;
@@ -58,9 +58,9 @@ TEST(BenchRunCli, PrintsARowPerSizeAndModelAndEachDiminishes) {
     const double uploads = std::strtod(diminish[9].c_str(), &end);
     EXPECT_TRUE(!diminish[9].empty() && *end == '\0') << "uploads cell '" << diminish[9] << "'";
     EXPECT_GE(uploads, 0.0);
-    EXPECT_LE(uploads, std::stod(model)) << r.output;
+    EXPECT_LE(uploads, std::stod(model)) << r.output;  // "1 (still)": 1
   }
-  EXPECT_NE(r.output.find("| stage | paper | 384x288 | 384x288, 40 kf |"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("| stage | paper | 384x288 | 384x288, 40 kf | 384x288, still |"), std::string::npos) << r.output;
 }
 
 TEST(BenchRunCli, ABadSizeIsRefused) {
