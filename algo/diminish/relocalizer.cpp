@@ -155,24 +155,35 @@ struct KeyframeFeatures {
 bool finite(const Eigen::Vector3d& p) { return p.allFinite(); }
 
 // The fundamental matrix of two posed pinhole views: x_b^T F x_a = 0.
-Eigen::Matrix3d fundamental(const KeyframeFeatures& a, const KeyframeFeatures& b) {
+// What a match between two keyframes must satisfy: the epipolar line of the fundamental matrix, or,
+// for two views from one centre (a rotation-only model: no baseline, no epipolar geometry), the
+// homography K_b R K_a^-1 that then maps every point, whatever its depth.
+struct PairGeometry {
+  Eigen::Matrix3d matrix;  // F, or H when `same_centre`
+  bool same_centre = false;
+};
+
+PairGeometry pairGeometry(const KeyframeFeatures& a, const KeyframeFeatures& b) {
   const RelativePose m = relativePose(a.pose, b.pose);
-  Eigen::Matrix3d tx;
-  tx << 0, -m.translation.z(), m.translation.y(), m.translation.z(), 0, -m.translation.x(), -m.translation.y(),
-      m.translation.x(), 0;
   Eigen::Matrix3d ka, kb;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) {
       ka(r, c) = a.k(r, c);
       kb(r, c) = b.k(r, c);
     }
-  return kb.inverse().transpose() * tx * m.rotation * ka.inverse();
+  if (m.translation.norm() < 1e-9) return {kb * m.rotation * ka.inverse(), true};
+  Eigen::Matrix3d tx;
+  tx << 0, -m.translation.z(), m.translation.y(), m.translation.z(), 0, -m.translation.x(), -m.translation.y(),
+      m.translation.x(), 0;
+  return {kb.inverse().transpose() * tx * m.rotation * ka.inverse(), false};
 }
 
-double epipolarDistance(const Eigen::Matrix3d& f, const cv::Point2f& xa, const cv::Point2f& xb) {
-  const Eigen::Vector3d line = f * Eigen::Vector3d(xa.x, xa.y, 1);
-  const double norm = std::hypot(line.x(), line.y());
-  return norm > 0 ? std::abs(line.dot(Eigen::Vector3d(xb.x, xb.y, 1))) / norm : 1e9;
+// The distance of xb from where the pair's geometry allows it (the epipolar line, or H xa).
+double pairDistance(const PairGeometry& g, const cv::Point2f& xa, const cv::Point2f& xb) {
+  const Eigen::Vector3d v = g.matrix * Eigen::Vector3d(xa.x, xa.y, 1);
+  if (g.same_centre) return v.z() > 0 ? std::hypot(v.x() / v.z() - xb.x, v.y() / v.z() - xb.y) : 1e9;
+  const double norm = std::hypot(v.x(), v.y());
+  return norm > 0 ? std::abs(v.dot(Eigen::Vector3d(xb.x, xb.y, 1))) / norm : 1e9;
 }
 
 }  // namespace
@@ -357,7 +368,7 @@ void Relocalizer::build(const TexturedModel& model) {
     for (size_t b : nearest) {
       if (va.descriptors.empty()) break;
       const KeyframeFeatures& vb = views[b];
-      const Eigen::Matrix3d f = fundamental(va, vb);
+      const PairGeometry geometry = pairGeometry(va, vb);
       if (!view_matchers[b]) {
         view_matchers[b] = makeMatcher();
         view_matchers[b]->add(std::vector<cv::Mat>{vb.descriptors});
@@ -370,15 +381,15 @@ void Relocalizer::build(const TexturedModel& model) {
         if (m.size() == 2 && !(m[0].distance < options_.orb_ratio * m[1].distance)) continue;
         const cv::Point2f& xa = va.keypoints[size_t(m[0].queryIdx)].pt;
         const cv::Point2f& xb = vb.keypoints[size_t(m[0].trainIdx)].pt;
-        if (epipolarDistance(f, xa, xb) <= max_error) seen[size_t(m[0].queryIdx)].push_back({b, xb});
+        if (pairDistance(geometry, xa, xb) <= max_error) seen[size_t(m[0].queryIdx)].push_back({b, xb});
       }
     }
     point.assign(va.keypoints.size(), Eigen::Vector3d::Zero());
     placed.assign(va.keypoints.size(), 0);
     for (size_t i = 0; i < va.keypoints.size(); ++i) {
-      // A keyframe with no other keyframe near it (a still camera's model is one keyframe) cannot
-      // confirm its points in another view: the mesh's depth is all there is.
-      if (nearest.empty() && options_.relocalization_mesh_depth_points && finite(va.mesh_point[i])) {
+      // A model of one keyframe (a still camera's) has no other view to confirm its points in:
+      // the mesh's depth is all there is.
+      if (views.size() == 1 && options_.relocalization_mesh_depth_points && finite(va.mesh_point[i])) {
         point[i] = va.mesh_point[i];
         placed[i] = 1;
         continue;
