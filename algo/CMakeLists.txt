@@ -28,6 +28,7 @@ add_library(diminish_capture STATIC
   capture/two_view_geometry.cpp
   capture/bootstrapper.cpp
   capture/still_camera.cpp
+  capture/rotation_sweep.cpp
   capture/mesh_builder.cpp
   capture/map_growth.cpp
   capture/capture_session.cpp

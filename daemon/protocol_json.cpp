@@ -47,7 +47,8 @@ json captureProgressToJson(const CaptureProgress& p, uint64_t frames) {
   return {{"phase", toString(p.state)},     {"frames", frames},       {"keyframes", p.keyframes},
           {"vertices", p.vertices},         {"triangles", p.triangles}, {"coverage", p.coverage},
           {"view_range_deg", p.view_range_deg}, {"median_error_px", p.median_error_px}, {"message", p.message},
-          {"camera_motion", p.camera_motion},   {"still_frames", p.still_frames}};
+          {"camera_motion", p.camera_motion},   {"still_frames", p.still_frames},
+          {"rotation_sweep_deg", p.rotation_sweep_deg}};
 }
 
 }  // namespace diminish::daemon

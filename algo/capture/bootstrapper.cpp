@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "algo/capture/rotation_sweep.h"
 #include "algo/capture/two_view_geometry.h"
 
 namespace diminish {
@@ -127,6 +128,21 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
     if (timed_out)
       return fail(too_little_parallax("median corner motion " + fixed(update.median_displacement_px) + " px < " +
                                       fixed(options_.min_parallax_px) + " px"),
+                  image, grey, index, timestamp_ns);
+    return update;
+  }
+
+  // A camera that only turned moves every corner by one rotation's homography, however far they
+  // moved: there is nothing to triangulate, and an essential matrix fitted to that would be a false
+  // bootstrap (a pan makes one of 19 keyframes with centres 0.01 apart). Real parallax leaves the
+  // corners several pixels off the best rotation by the time the triangulation angle is enough.
+  const double off_rotation = medianOffRotationPx(intrinsics_, first, second);
+  if (off_rotation < options_.rotation_max_residual_px) {
+    update.message = "waiting: the camera only turned (the corners moved " + fixed(update.median_displacement_px) +
+                     " px but stay within " + fixed(off_rotation, 2) + " px of a pure rotation)";
+    if (timed_out)
+      return fail(too_little_parallax("the camera only turned (corners " + fixed(off_rotation, 2) +
+                                      " px off a pure rotation)"),
                   image, grey, index, timestamp_ns);
     return update;
   }

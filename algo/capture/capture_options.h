@@ -38,6 +38,11 @@ struct CaptureOptions {
   int min_still_frames = 10;            // a still run this long makes a still-camera model
   int max_still_frames_kept = 31;       // frames whose per-pixel median is the keyframe
 
+  // ---- Camera that only turns (pan-tilt: algo/capture/rotation_sweep.h) ----
+  double min_rotation_sweep_deg = 5;    // turned this far without translating: a rotation-only model
+  double rotation_keyframe_deg = 6;     // a keyframe every this many degrees of turn
+  double rotation_max_residual_px = 1.5;  // corners further off the best rotation: it translated too
+
   // ---- Mesh culling (3.2, beyond the paper) ----
   double min_triangle_angle_deg = 6;    // smallest interior angle (degenerate slivers)
   double max_edge_fraction = 0.25;      // longest edge, as a fraction of the image diagonal

@@ -69,6 +69,7 @@ CaptureSession::CaptureSession(const CameraIntrinsics& intrinsics, const Capture
       culling_(MeshCulling::from(options, intrinsics)),
       bootstrapper_(intrinsics, options),
       still_(options),
+      rotation_(intrinsics, options),
       tracker_(options),
       growth_(intrinsics, options) {
   model_.metadata.scale_convention = "median-depth";
@@ -120,6 +121,7 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
 
   if (state_ == CaptureState::Bootstrapping) {
     still_.feed(frame.image, grey, pyramids_[current_], pyramids_[previous], frame.timestamp_ns);
+    rotation_.feed(frame.image, grey, pyramids_[current_], pyramids_[previous], frame.timestamp_ns);
     const BootstrapUpdate update = bootstrapper_.feed(frame.image, grey, pyramids_[current_], pyramids_[previous],
                                                       progress.frame_index, frame.timestamp_ns);
     progress.message = update.message;
@@ -128,12 +130,18 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
       initialiseModel(bootstrapper_.result());
       state_ = CaptureState::Tracking;
       bootstrap_frame_ = progress.frame_index;
+    } else if (rotation_.isSweep()) {
+      progress.camera_motion = "rotation";
+      progress.message = "rotation only: turned " + fixed(rotation_.sweepDeg(), 1) + " deg, " +
+                         std::to_string(rotation_.keyframes().size()) +
+                         " keyframes (turn over what is to be diminished, then stop the capture)";
     } else if (still_.isStill()) {
       progress.camera_motion = "still";
       progress.message = "still camera: " + std::to_string(still_.runFrames()) +
                          " frames without motion (stop the capture to build a still-camera model)";
     }
     progress.still_frames = still_.runFrames();
+    progress.rotation_sweep_deg = rotation_.sweepDeg();
   } else {
     trackFrame(frame, grey, progress);
   }
@@ -461,26 +469,39 @@ void CaptureSession::trackFrame(const ImageFrame& frame, const cv::Mat& grey, Ca
 }
 
 std::string CaptureSession::noModelReason() const {
-  if (!model_.keyframes.empty() || still_.isStill()) return "";
+  if (!model_.keyframes.empty() || rotation_.isSweep() || still_.isStill()) return "";
   const auto& failures = bootstrapper_.failures();
   const std::string last = failures.empty() ? "" : failures.back();
   // Which of the three the capture came nearest to, and what to do about it.
   std::string nearest;
-  if (last.find("triangulation angle") != std::string::npos)
-    nearest = "it looks like a camera that only turned (pan or tilt), which is not supported: move the camera sideways";
+  if (!rotation_.broken() && rotation_.sweepDeg() > 0)
+    nearest = "it was turning without moving: turn the camera at least " + fixed(options_.min_rotation_sweep_deg, 1) +
+              " deg for a rotation-only model";
   else if (still_.runFrames() * 2 >= options_.min_still_frames)
     nearest = "it was nearly a still camera: keep the camera fixed for " + std::to_string(options_.min_still_frames) +
               " frames";
   else
     nearest = "keep the camera fixed for " + std::to_string(options_.min_still_frames) +
-              " frames (a still-camera model) or move it sideways (a moving-camera model)";
+              " frames (a still-camera model), only turn it (a rotation-only model), or move it sideways (a "
+              "moving-camera model)";
   return "the capture never bootstrapped" +
          (last.empty() ? std::string(" (the camera did not move enough for parallax)") : ": " + last) +
-         "; nor was the camera still at its end: " + still_.notStillReason() + "; " + nearest;
+         "; nor did the camera only turn (" + rotation_.notSweepReason() + "), nor was it still at its end (" +
+         still_.notStillReason() + "); " + nearest;
 }
 
 CaptureSummary CaptureSession::finish() {
   CaptureSummary summary;
+  if (model_.keyframes.empty() && rotation_.isSweep()) {
+    model_ = buildRotationModel(rotation_.keyframes(), intrinsics_);
+    summary.vertices = model_.vertices.size();
+    summary.triangles = model_.triangles.size();
+    summary.keyframes = model_.keyframes.size();
+    summary.message = "rotation only: " + std::to_string(summary.keyframes) + " keyframes over " +
+                      fixed(rotation_.sweepDeg(), 1) + " deg on a sphere of " + std::to_string(summary.vertices) +
+                      " vertices";
+    return summary;
+  }
   if (model_.keyframes.empty()) {
     if (!still_.isStill()) throw std::logic_error("CaptureSession::finish: " + noModelReason());
     const size_t kept = still_.keptFrames().size();

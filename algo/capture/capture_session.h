@@ -22,6 +22,7 @@
 #include "algo/capture/feature_tracking.h"
 #include "algo/capture/map_growth.h"
 #include "algo/capture/mesh_builder.h"
+#include "algo/capture/rotation_sweep.h"
 #include "algo/capture/still_camera.h"
 #include "algo/core/image_frame.h"
 #include "algo/model/textured_model.h"
@@ -45,10 +46,12 @@ struct CaptureProgress {
   double median_flow_px = 0;     // image motion since the previous frame
   std::string message;           // bootstrap status, why tracking was lost, what happened
   std::string keyframe_refusal;  // why this tracked frame did not become a keyframe
-  // How the camera moves: "parallax" once bootstrapped; before that "still" while the still run
+  // How the camera moves: "parallax" once bootstrapped; before that "rotation" once it has turned
+  // min_rotation_sweep_deg without translating (rotation_sweep_deg), "still" while the still run
   // is long enough for a still-camera model (still_frames), else "moving".
   std::string camera_motion = "moving";
   int still_frames = 0;
+  double rotation_sweep_deg = 0;
   std::optional<WorldToCamera> pose;
 };
 
@@ -74,10 +77,11 @@ class CaptureSession {
 
   CaptureProgress feed(const ImageFrame& frame);
   // Why finish() would give no model, in words; empty when it gives one (the capture bootstrapped,
-  // or it ended with the camera still: a still-camera model).
+  // the camera only turned: a rotation-only model, or it ended still: a still-camera model).
   std::string noModelReason() const;
   // Bundle adjustment (when enabled), then the fans and metadata; for a capture that never
-  // bootstrapped but ended still, the still-camera model (buildStillModel). Call once, at the end,
+  // bootstrapped, the rotation-only model (buildRotationModel) when the camera turned, else the
+  // still-camera model (buildStillModel) when it ended still. Call once, at the end,
   // and only when noModelReason() is empty (else std::logic_error).
   CaptureSummary finish();
 
@@ -114,6 +118,7 @@ class CaptureSession {
   MeshCulling culling_;
   Bootstrapper bootstrapper_;
   StillCameraMonitor still_;
+  RotationSweepTracker rotation_;
   LkTracker tracker_;
   MapGrowth growth_;
   CaptureState state_ = CaptureState::Bootstrapping;

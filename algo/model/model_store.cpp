@@ -370,7 +370,9 @@ void bindIntrinsics(Statement& statement, int first, const CameraIntrinsics& c) 
   for (int i = 0; i < 8; ++i) statement.bind(first + 6 + i, c.distortion[i]);
 }
 
-bool isKnownCameraMotion(const std::string& motion) { return motion == "parallax" || motion == "still"; }
+bool isKnownCameraMotion(const std::string& motion) {
+  return motion == "parallax" || motion == "still" || motion == "rotation";
+}
 
 bool isKnownScaleConvention(const std::string& convention) {
   return convention == "median-depth" || convention == "metre" || convention == "dataset";
@@ -380,7 +382,7 @@ std::string metadataProblem(const ModelMetadata& metadata) {
   if (!isKnownScaleConvention(metadata.scale_convention))
     return "unknown scale convention '" + metadata.scale_convention + "' (median-depth, metre or dataset)";
   if (!isKnownCameraMotion(metadata.camera_motion))
-    return "unknown camera motion '" + metadata.camera_motion + "' (parallax or still)";
+    return "unknown camera motion '" + metadata.camera_motion + "' (parallax, still or rotation)";
   if (!std::isfinite(metadata.metres_per_unit) || metadata.metres_per_unit < 0)
     return "metres_per_unit is not a finite non-negative number";
   if (metadata.calibration && !metadata.calibration->validationError().empty())

@@ -62,7 +62,8 @@ struct ModelMetadata {
   std::string scale_convention = "dataset";
   double metres_per_unit = 0;      // 0 when unknown
   // How the camera moved while capturing (format 5): "parallax" (it moved: structure from motion,
-  // the paper's model) or "still" (it did not: one keyframe on a plane, algo/capture/still_camera.h).
+  // the paper's model), "still" (it did not: one keyframe on a plane, algo/capture/still_camera.h)
+  // or "rotation" (it only turned: keyframes about one centre on a sphere, rotation_sweep.h).
   // Models before format 5 are "parallax".
   std::string camera_motion = "parallax";
 };

@@ -39,6 +39,9 @@ target_link_libraries(test_capture_synthetic PRIVATE diminish_capture diminish_e
 # Still cameras (issue 20): the monitor, the median, the model, on the ViSP cube's still part.
 diminish_add_test(test_still_camera SOURCES capture/test_still_camera.cpp LABELS unit)
 target_link_libraries(test_still_camera PRIVATE diminish_capture diminish_eval)
+# Cameras that only turn (issue 20): the rotation fit and the sweep on the synthetic generator's scene.
+diminish_add_test(test_rotation_sweep SOURCES capture/test_rotation_sweep.cpp LABELS unit)
+target_link_libraries(test_rotation_sweep PRIVATE diminish_capture diminish_synth)
 diminish_add_test(test_capture_cli SOURCES capture/test_capture_cli.cpp LABELS data)
 add_dependencies(test_capture_cli diminish)
 add_subdirectory(diminish)

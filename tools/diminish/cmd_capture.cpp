@@ -221,8 +221,9 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
     store->writeGeometry(session.model().vertices, session.model().triangles);
     store->writeColourRatios(session.model().colour_ratios);
   }
-  if (session.model().metadata.camera_motion == "still")
-    std::cout << "capture: " << summary.message << " (no parallax in " << frames << " frames: a still-camera model)\n";
+  if (session.model().metadata.camera_motion != "parallax")
+    std::cout << "capture: " << summary.message << " (no parallax in " << frames << " frames: a "
+              << (session.model().metadata.camera_motion == "still" ? "still-camera" : "rotation-only") << " model)\n";
   else
     std::cout << "capture: " << summary.message << "; bootstrap at frame " << session.bootstrapFrame() << ", "
               << session.trackedFrames() << " of " << frames << " frames tracked, median error (all tracked points) "

@@ -174,8 +174,10 @@ void printInfo(const json& info) {
     std::printf("scale           %s, %g m per unit\n", info["scale_convention"].get<std::string>().c_str(), metres);
   else
     std::printf("scale           %s, metres per unit unknown\n", info["scale_convention"].get<std::string>().c_str());
-  std::printf("camera motion   %s\n", info["camera_motion"] == "still" ? "still (one keyframe on a plane: a fixed camera)"
-                                                                        : "parallax (a moving camera)");
+  const std::string motion = info["camera_motion"];
+  std::printf("camera motion   %s\n", motion == "still"      ? "still (one keyframe on a plane: a fixed camera)"
+                                      : motion == "rotation" ? "rotation (keyframes about one centre on a sphere: a pan-tilt camera)"
+                                                             : "parallax (a moving camera)");
   std::printf("keyframes       %zu\n", info["keyframes"].get<size_t>());
   std::printf("  image sizes   %s\n", counts(info["image_sizes"]).c_str());
   std::printf("  image codecs  %s\n", counts(info["image_codecs"]).c_str());

@@ -394,15 +394,16 @@ LoadedSequence loadSequence(const SequenceFile& spec, int max_width) {
 
 namespace {
 
-// A still camera's model is its keyframe's camera frame with the plane at depth 1: the reference
-// maps into it through that frame's reference pose, scaled so that the reference points' median
-// depth there is 1 (where the plane is).
+// A still or rotation-only model is its first keyframe's camera frame, with the plane or sphere at
+// depth 1: the reference maps into it through that frame's reference pose, scaled so that the
+// reference points' median depth there is 1 (where the proxy is). Camera centres alone could not
+// fix the similarity: there is only one.
 eval::Similarity stillCameraSimilarity(const TexturedModel& model, const LoadedSequence& loaded,
                                        const std::vector<Eigen::Vector3d>& reference_points, const SequenceFile& spec) {
   const int64_t index = model.keyframes.front().timestamp_ns / kFrameIntervalNs;
   if (index < 0 || index >= int64_t(loaded.frames.size()) || !loaded.frames[size_t(index)].reference)
     throw std::runtime_error(spec.file.string() + ": reference: has no pose for frame " + std::to_string(index) +
-                             ", the still camera's keyframe");
+                             ", the model's first keyframe");
   const WorldToCamera& r = *loaded.frames[size_t(index)].reference;
   std::vector<double> depths;
   for (const Eigen::Vector3d& x : reference_points)
@@ -462,7 +463,7 @@ PreparedBlock prepareBlock(const LoadedSequence& loaded, const FrameBlock& block
     const CaptureSummary summary = session.finish();
     p.model = std::make_shared<const TexturedModel>(session.model());
     const std::vector<Eigen::Vector3d> reference_points = readColmapPoints(spec.points);
-    if (p.model->metadata.camera_motion == "still") {
+    if (p.model->metadata.camera_motion != "parallax") {  // still or rotation: one camera centre
       s = stillCameraSimilarity(*p.model, loaded, reference_points, spec);
       for (const Eigen::Vector3d& x : reference_points) points.push_back(s.apply(x));
       p.model_note = "live capture of frames " + spec.capture.text() + ": " + summary.message;

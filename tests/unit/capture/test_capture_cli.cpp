@@ -71,7 +71,7 @@ TEST(CaptureCli, ACameraThatMovesWithoutParallaxWritesNoModel) {
   const Ran r = run("capture " + kCube + "/images --intrinsics " + kCube + "/intrinsics.txt --start 17 --end 22 -q -o " +
                     model.string());
   EXPECT_NE(r.status, 0);
-  EXPECT_NE(r.output.find("nor was the camera still at its end"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("nor was it still at its end"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("no model written"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(model));
 }

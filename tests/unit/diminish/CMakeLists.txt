@@ -35,6 +35,7 @@ if(NOT DIMINISH_SANITIZE)
   target_link_libraries(test_frame_path_allocations PRIVATE diminish_dr diminish_hal_gpu diminish_config_mapping)
   set_target_properties(test_frame_path_allocations PROPERTIES ENABLE_EXPORTS ON)  # named call stacks
 endif()
-# A still camera's model (issue 20) on the ViSP cube's still part: a patch removed, a knocked camera.
+# Models of cameras that do not move (issue 20): a still camera's on the ViSP cube's still part (a
+# patch removed, a knocked camera), a rotation-only one of a synthetic pan.
 diminish_add_test(test_still_camera_diminish SOURCES test_still_camera_diminish.cpp LABELS unit)
-target_link_libraries(test_still_camera_diminish PRIVATE diminish_dr diminish_eval diminish_hal_gpu diminish_capture)
+target_link_libraries(test_still_camera_diminish PRIVATE diminish_dr diminish_eval diminish_hal_gpu diminish_capture diminish_synth)

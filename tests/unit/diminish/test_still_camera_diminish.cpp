@@ -1,6 +1,9 @@
-// Diminishing with a still camera's model (issue 20): captured on the ViSP cube's still part
-// (frames 0-11), a textured patch pasted into the held-out still frames 12-16 and removed, with the
-// camera as it was and knocked a few pixels aside; under a lighting change, the colour ratios.
+// Diminishing with the models of cameras that do not move (issue 20). A still camera's: captured on
+// the ViSP cube's still part (frames 0-11), a textured patch pasted into the held-out still frames
+// 12-16 and removed, with the camera as it was and knocked a few pixels aside; under a lighting
+// change, the colour ratios. A camera that only turns: a 60-degree pan of the synthetic
+// generator's scene captured as a rotation-only model, a patch removed from views between its
+// keyframes.
 #include <optional>
 
 #include <gtest/gtest.h>
@@ -12,6 +15,7 @@
 #include "algo/eval/occluder.h"
 #include "tests/unit/diminish/test_tracking_data.h"
 #include "tests/unit/render/gpu_test_support.h"
+#include "tools/synth/synthetic_scene.h"
 
 using namespace diminish;
 using namespace diminish::test;
@@ -122,4 +126,104 @@ TEST_F(StillCameraDiminish, TheColourRatiosFollowALightingChange) {
   const Scores lit = run({0, 0}, 0.8);
   EXPECT_EQ(lit.lost, 0u);
   EXPECT_GT(lit.diminished.psnr_mask, lit.telea.psnr_mask + 6);
+}
+
+namespace {
+
+// From one centre, the view turns about the vertical by `pan` degrees and up by `tilt`.
+WorldToCamera panPose(double pan_deg, double tilt_deg) {
+  const Eigen::Vector3d centre(0, -1.4, 0.9), ahead(0, 1.6, -0.6);
+  const Eigen::Vector3d turned = Eigen::AngleAxisd(pan_deg * M_PI / 180, Eigen::Vector3d::UnitZ()) *
+                                 (Eigen::AngleAxisd(tilt_deg * M_PI / 180, Eigen::Vector3d::UnitX()) * ahead);
+  return synth::lookAt(centre, centre + turned);
+}
+
+}  // namespace
+
+TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
+  const auto photos = synth::defaultPhotographs(DIMINISH_SHARED_DIR, DIMINISH_VISP_IMAGES_DIR);
+  if (photos.empty()) GTEST_SKIP() << "no photographs to texture the synthetic scene";
+  if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
+  const CameraIntrinsics camera = CameraIntrinsics::pinhole(320, 240, 260, 260, 159.5, 119.5);
+  const synth::Scene scene = synth::tabletopScene(photos);
+  synth::RenderOptions render;
+  render.supersampling = 1;
+  render.noise_sigma = 2;
+  CaptureSession session(camera, CaptureOptions{});
+  constexpr int kFrames = 60;
+  for (int i = 0; i < kFrames; ++i) {
+    const double s = double(i) / (kFrames - 1);
+    ImageFrame f;
+    f.image = synth::renderView(scene, camera, panPose(-30 + 60 * s, 8 * std::sin(2 * M_PI * s)), render);
+    f.sequence = uint64_t(i);
+    f.timestamp_ns = i * kFrameIntervalNs;
+    session.feed(f);
+  }
+  ASSERT_EQ(session.noModelReason(), "");
+  session.finish();
+  ASSERT_EQ(session.model().metadata.camera_motion, "rotation");
+  const auto model = std::make_shared<const TexturedModel>(session.model());
+  // The model's world is the first frame's camera.
+  const WorldToCamera first = panPose(-30, 0);
+
+  DiminishPipeline pipeline(model, camera, DiminishOptions{}, RenderSettings{});
+  const cv::Mat texture = eval::makeOccluderTexture(64, 9);
+  const cv::Size patch_size(56, 50);
+  eval::RestorationScorer out_score, telea_score;
+  size_t lost = 0, scored = 0;
+  cv::Mat out;
+  // Views between keyframes (every 6 degrees from -30), the first near the start of the sweep so
+  // that relocalization has a keyframe next to it. The patch is something in the scene: pasted
+  // where one direction from the centre (the image centre at the first view) is seen.
+  const double pans[] = {-27, -24, -21, -17, -14, -11, -8};
+  const auto truthAt = [](double pan) { return panPose(pan, 8 * std::sin(2 * M_PI * (pan + 30) / 60)); };
+  const Eigen::Matrix3d first_view = truthAt(pans[0]).rotation;
+  const Eigen::Vector3d anchor = first_view.transpose() * camera.unproject({160, 110}).normalized();
+  // The installer's order: the ROI is placed on the first view (tracked, nothing in front yet),
+  // then the thing to diminish is there while the camera turns.
+  {
+    ImageFrame f;
+    f.image = synth::renderView(scene, camera, truthAt(pans[0]), render);
+    ASSERT_TRUE(pipeline.process(f, out).pose) << "the first view was not relocalized";
+    const Eigen::Vector2d centre = camera.project(first_view * anchor);
+    const cv::Point2f foot(float(centre.x()), float(centre.y() + patch_size.height / 2.0 + 4));
+    const std::optional<CylinderRoi> roi = pipeline.placeRoi(foot, patch_size.width / 2.0 + 10, patch_size.height + 16);
+    ASSERT_TRUE(roi);
+    pipeline.setRois({*roi});
+  }
+  for (size_t j = 0; j < std::size(pans); ++j) {
+    const WorldToCamera truth = truthAt(pans[j]);
+    const Eigen::Vector2d centre = camera.project(truth.rotation * anchor);
+    const cv::Rect patch(int(std::lround(centre.x() - patch_size.width / 2.0)), int(std::lround(centre.y() - patch_size.height / 2.0)),
+                         patch_size.width, patch_size.height);
+    ASSERT_EQ(patch & cv::Rect(0, 0, camera.width, camera.height), patch) << "pan " << pans[j];
+    const cv::Mat clean = synth::renderView(scene, camera, truth, render);
+    cv::Mat occluded = clean.clone();
+    texture(cv::Rect(cv::Point(0, 0), patch_size)).copyTo(occluded(patch));
+    ImageFrame f;
+    f.image = occluded;
+    f.sequence = uint64_t(j + 1);
+    f.source_index = int64_t(j);
+    const DiminishFrameResult r = pipeline.process(f, out);
+    if (!r.pose) {
+      ++lost;
+      continue;
+    }
+    // The rotation against the truth (both relative to the first captured frame).
+    const Eigen::Matrix3d relative = truth.rotation * first.rotation.transpose();
+    const double error = std::acos(std::clamp(((r.pose->rotation.transpose() * relative).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+    EXPECT_LE(error, 0.3) << "pan " << pans[j];
+    cv::Mat mask = cv::Mat::zeros(clean.size(), CV_8U), telea;
+    mask(patch).setTo(255);
+    eval::inpaintBaseline(occluded, mask, eval::InpaintMethod::Telea, telea);
+    out_score.add(out, clean, mask);
+    telea_score.add(telea, clean, mask);
+    ++scored;
+  }
+  const auto restored = out_score.result(), telea = telea_score.result();
+  std::printf("rotation only: %zu keyframes; patch PSNR %.2f dB, Telea %.2f dB over %zu views, %zu lost\n",
+              model->keyframes.size(), restored.psnr_mask, telea.psnr_mask, scored, lost);
+  EXPECT_EQ(lost, 0u);
+  EXPECT_EQ(scored, std::size(pans));
+  EXPECT_GT(restored.psnr_mask, telea.psnr_mask + 6);
 }

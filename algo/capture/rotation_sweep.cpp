@@ -1,0 +1,247 @@
+#include "algo/capture/rotation_sweep.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/SVD>
+
+namespace diminish {
+
+namespace {
+
+constexpr double kDegree = M_PI / 180.0;
+constexpr int kSweepCorners = 300;
+constexpr size_t kMinTracks = 20;
+constexpr int kRansacIterations = 64;
+constexpr double kRansacPx = 2.0;          // inlier distance of the RANSAC fit
+constexpr double kMinInlierFraction = 0.5;
+constexpr double kGridStepDeg = 2.5;       // the sphere's tessellation
+constexpr double kMaxElevationDeg = 80;    // the grid stops short of the poles
+constexpr double kSeenMargin = 0.15;       // a keyframe "sees" this far past its image
+
+std::string fixed(double v, int digits = 1) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(digits);
+  s << v;
+  return s.str();
+}
+
+double rotationAngleDeg(const Eigen::Matrix3d& r) {
+  return std::acos(std::clamp((r.trace() - 1) / 2, -1.0, 1.0)) / kDegree;
+}
+
+Eigen::Vector3d rayOf(const CameraIntrinsics& k, const cv::Point2f& ideal) {
+  return Eigen::Vector3d((ideal.x - k.cx) / k.fx, (ideal.y - k.cy) / k.fy, 1).normalized();
+}
+
+}  // namespace
+
+Eigen::Matrix3d fitRotation(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to) {
+  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < from.size(); ++i) h += to[i] * from[i].transpose();
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) d(2, 2) = -1;
+  return svd.matrixU() * d * svd.matrixV().transpose();
+}
+
+Eigen::Matrix3d fitRotationRansac(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to,
+                                  double threshold_rad, std::vector<char>& inliers, unsigned seed) {
+  const size_t n = from.size();
+  inliers.assign(n, 0);
+  if (n < 2) return Eigen::Matrix3d::Identity();
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<size_t> pick(0, n - 1);
+  const double cos_threshold = std::cos(threshold_rad);
+  size_t best_count = 0;
+  Eigen::Matrix3d best = Eigen::Matrix3d::Identity();
+  std::vector<Eigen::Vector3d> a(2), b(2);
+  for (int it = 0; it < kRansacIterations; ++it) {
+    const size_t i = pick(rng), j = pick(rng);
+    if (i == j || from[i].cross(from[j]).norm() < 1e-3) continue;
+    a = {from[i], from[j]};
+    b = {to[i], to[j]};
+    const Eigen::Matrix3d r = fitRotation(a, b);
+    size_t count = 0;
+    for (size_t k = 0; k < n; ++k) count += (r * from[k]).dot(to[k]) >= cos_threshold;
+    if (count > best_count) best_count = count, best = r;
+  }
+  std::vector<Eigen::Vector3d> fa, fb;
+  for (size_t k = 0; k < n; ++k)
+    if ((best * from[k]).dot(to[k]) >= cos_threshold) {
+      inliers[k] = 1;
+      fa.push_back(from[k]);
+      fb.push_back(to[k]);
+    }
+  return fa.size() >= 2 ? fitRotation(fa, fb) : best;
+}
+
+double medianOffRotationPx(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
+                           const std::vector<cv::Point2f>& second) {
+  const size_t n = std::min(first.size(), second.size());
+  if (n < 2) return std::numeric_limits<double>::infinity();
+  std::vector<Eigen::Vector3d> from(n), to(n);
+  for (size_t i = 0; i < n; ++i) {
+    from[i] = rayOf(intrinsics, first[i]);
+    to[i] = rayOf(intrinsics, second[i]);
+  }
+  const double focal = 0.5 * (intrinsics.fx + intrinsics.fy);
+  std::vector<char> inliers;
+  const Eigen::Matrix3d r = fitRotationRansac(from, to, kRansacPx / focal, inliers, unsigned(n));
+  std::vector<double> off(n);
+  for (size_t i = 0; i < n; ++i) off[i] = std::acos(std::clamp((r * from[i]).dot(to[i]), -1.0, 1.0)) * focal;
+  std::nth_element(off.begin(), off.begin() + n / 2, off.end());
+  return off[n / 2];
+}
+
+RotationSweepTracker::RotationSweepTracker(const CameraIntrinsics& intrinsics, const CaptureOptions& options)
+    : intrinsics_(intrinsics), options_(options), tracker_(options) {}
+
+void RotationSweepTracker::breakSweep(std::string why) {
+  broken_ = true;
+  why_broken_ = std::move(why);
+}
+
+void RotationSweepTracker::addKeyframe(const cv::Mat& image, const cv::Mat& grey, int64_t timestamp_ns) {
+  RotationKeyframe kf;
+  kf.image = image.clone();
+  kf.rotation = rotation_;
+  kf.timestamp_ns = timestamp_ns;
+  const Eigen::Vector3d axis = rotation_.row(2).transpose();
+  for (const RotationKeyframe& other : keyframes_)
+    sweep_deg_ = std::max(sweep_deg_, std::acos(std::clamp(axis.dot(other.rotation.row(2).transpose()), -1.0, 1.0)) / kDegree);
+  keyframes_.push_back(std::move(kf));
+  keyframe_rotation_ = rotation_;
+  keyframe_pixels_.clear();
+  detectHarrisCorners(grey, cv::Mat(), kSweepCorners, options_, keyframe_pixels_);
+  current_ = keyframe_pixels_;
+  keyframe_corners_ = keyframe_pixels_.size();
+  if (keyframe_pixels_.size() < kMinTracks)
+    breakSweep("only " + std::to_string(keyframe_pixels_.size()) + " corners in the view of keyframe " +
+               std::to_string(keyframes_.size() - 1));
+}
+
+void RotationSweepTracker::feed(const cv::Mat& image, const cv::Mat& grey, const LkPyramid& pyramid,
+                                const LkPyramid& previous, int64_t timestamp_ns) {
+  ++frames_;
+  if (broken_) return;
+  if (keyframes_.empty() || previous.empty()) {
+    if (keyframes_.empty()) addKeyframe(image, grey, timestamp_ns);
+    return;
+  }
+  tracker_.track(previous, pyramid, current_, next_, ok_);
+  size_t kept = 0;
+  for (size_t i = 0; i < ok_.size(); ++i)
+    if (ok_[i]) {
+      keyframe_pixels_[kept] = keyframe_pixels_[i];
+      current_[kept] = next_[i];
+      ++kept;
+    }
+  keyframe_pixels_.resize(kept);
+  current_.resize(kept);
+  if (kept < kMinTracks) return breakSweep("the corners were lost (" + std::to_string(kept) + " tracked): too fast a turn");
+
+  undistortToIdeal(intrinsics_, keyframe_pixels_, ideal_a_);
+  undistortToIdeal(intrinsics_, current_, ideal_b_);
+  std::vector<Eigen::Vector3d> from(kept), to(kept);
+  for (size_t i = 0; i < kept; ++i) {
+    from[i] = rayOf(intrinsics_, ideal_a_[i]);
+    to[i] = rayOf(intrinsics_, ideal_b_[i]);
+  }
+  const double focal = 0.5 * (intrinsics_.fx + intrinsics_.fy);
+  std::vector<char> inliers;
+  const Eigen::Matrix3d relative = fitRotationRansac(from, to, kRansacPx / focal, inliers, unsigned(frames_));
+  std::vector<double> residuals;
+  for (size_t i = 0; i < kept; ++i)
+    if (inliers[i]) residuals.push_back(std::acos(std::clamp((relative * from[i]).dot(to[i]), -1.0, 1.0)) * focal);
+  const double fraction = double(residuals.size()) / double(kept);
+  if (fraction < kMinInlierFraction)
+    return breakSweep("only " + fixed(100 * fraction, 0) + "% of the corners moved as one rotation");
+  std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
+  residual_px_ = residuals[residuals.size() / 2];
+  if (residual_px_ > options_.rotation_max_residual_px)
+    return breakSweep("the view did not move as a pure rotation (the corners are " + fixed(residual_px_, 2) +
+                      " px off the best rotation, more than " + fixed(options_.rotation_max_residual_px, 2) +
+                      "): the camera moved as well as turned");
+  rotation_ = relative * keyframe_rotation_;
+  if (rotationAngleDeg(relative) >= options_.rotation_keyframe_deg || kept * 2 < keyframe_corners_)
+    addKeyframe(image, grey, timestamp_ns);
+}
+
+std::string RotationSweepTracker::notSweepReason() const {
+  if (isSweep()) return "";
+  if (broken_) return "not a rotation sweep: " + why_broken_;
+  return "turned " + fixed(sweep_deg_) + " deg (a rotation-only model needs " + fixed(options_.min_rotation_sweep_deg) + ")";
+}
+
+TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes, const CameraIntrinsics& intrinsics) {
+  if (keyframes.size() < 2) throw std::invalid_argument("buildRotationModel: fewer than 2 keyframes");
+  TexturedModel model;
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    Keyframe kf;
+    kf.id = int64_t(k);
+    kf.intrinsics = intrinsics;
+    kf.pose = WorldToCamera::fromRt(keyframes[k].rotation, Eigen::Vector3d::Zero());
+    kf.timestamp_ns = keyframes[k].timestamp_ns;
+    kf.image = keyframes[k].image;
+    model.keyframes.push_back(std::move(kf));
+  }
+  const CameraIntrinsics view = intrinsics.withoutDistortion();
+  const double w = view.width, h = view.height;
+  const auto seen = [&](const Eigen::Vector3d& d) {
+    for (const Keyframe& kf : model.keyframes) {
+      const Eigen::Vector3d c = kf.pose.rotation * d;
+      if (c.z() < 0.1) continue;
+      const Eigen::Vector2d p = view.project(c);
+      if (p.x() >= -kSeenMargin * w && p.x() <= (1 + kSeenMargin) * w && p.y() >= -kSeenMargin * h &&
+          p.y() <= (1 + kSeenMargin) * h)
+        return true;
+    }
+    return false;
+  };
+  // Azimuth about the first camera's y axis (+ turns right), elevation about its x axis (+ looks down).
+  const int columns = int(std::lround(360 / kGridStepDeg));
+  const int rows = int(std::lround(2 * kMaxElevationDeg / kGridStepDeg)) + 1;
+  std::vector<int32_t> index(size_t(rows * columns), -1);
+  std::vector<Eigen::Vector3f> grid(size_t(rows * columns));
+  std::vector<char> keep(size_t(rows * columns), 0);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < columns; ++c) {
+      const double el = (-kMaxElevationDeg + kGridStepDeg * r) * kDegree, az = (-180 + kGridStepDeg * c) * kDegree;
+      const Eigen::Vector3d d(std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az));
+      grid[size_t(r * columns + c)] = d.cast<float>();
+      keep[size_t(r * columns + c)] = seen(d);
+    }
+  const auto vertex = [&](int r, int c) -> uint32_t {
+    const size_t i = size_t(r * columns + (c % columns));
+    if (index[i] < 0) {
+      index[i] = int32_t(model.vertices.size());
+      model.vertices.push_back(grid[i]);
+    }
+    return uint32_t(index[i]);
+  };
+  for (int r = 0; r + 1 < rows; ++r)
+    for (int c = 0; c < columns; ++c) {  // the last column wraps to the first: a full turn closes
+      const int c1 = (c + 1) % columns;
+      if (!keep[size_t(r * columns + c)] || !keep[size_t((r + 1) * columns + c)] || !keep[size_t(r * columns + c1)] ||
+          !keep[size_t((r + 1) * columns + c1)])
+        continue;
+      // Counter-clockwise as displayed from the centre (az right, el down, like the image's x and y).
+      model.triangles.push_back({vertex(r, c), vertex(r + 1, c), vertex(r, c1)});
+      model.triangles.push_back({vertex(r, c1), vertex(r + 1, c), vertex(r + 1, c1)});
+    }
+  model.fans = buildTriangleFans(model.triangles, model.vertices.size());
+  model.colour_ratios.assign(model.vertices.size(), ColourRatio(1, 1, 1));
+  model.scene_up = Eigen::Vector3d(0, -1, 0);
+  model.metadata.scale_convention = "median-depth";
+  model.metadata.calibration = intrinsics;
+  model.metadata.camera_motion = "rotation";
+  return model;
+}
+
+}  // namespace diminish

@@ -1,0 +1,95 @@
+// Pre-observation with a camera that only turns (a pan-tilt head; issue 20): every view is the
+// same centre looking another way, so there is no parallax to build structure from, but none is
+// needed either. Two views of a pure rotation R are related by the homography K R K^-1 whatever
+// the depth: the scene can be drawn on any surface around the centre.
+//
+// While a capture bootstraps, RotationSweepTracker follows corners from its last keyframe by LK and
+// fits the rotation that maps their rays onto the current frame's (RANSAC on pairs, then the
+// least-squares rotation of the inliers). A fit whose rays disagree by more than
+// rotation_max_residual_px is not a pure rotation (the camera translated, or the view is too
+// blurred to tell) and ends the sweep. A keyframe is added every rotation_keyframe_deg.
+//
+// buildRotationModel makes the model: the keyframes at their rotations (centre at the origin) on a
+// sphere of radius 1 around it, tessellated over the directions the keyframes saw.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "algo/capture/capture_options.h"
+#include "algo/capture/feature_tracking.h"
+#include "algo/core/camera_intrinsics.h"
+#include "algo/core/pose.h"
+#include "algo/model/textured_model.h"
+
+namespace diminish {
+
+struct RotationKeyframe {
+  cv::Mat image;                 // as given (grey or BGR), a deep copy
+  Eigen::Matrix3d rotation;      // world (the first frame's camera) to this camera
+  int64_t timestamp_ns = 0;
+};
+
+class RotationSweepTracker {
+ public:
+  RotationSweepTracker(const CameraIntrinsics& intrinsics, const CaptureOptions& options);
+
+  // One frame; `previous` is the last frame's pyramid (empty on the first call).
+  void feed(const cv::Mat& image, const cv::Mat& grey, const LkPyramid& pyramid, const LkPyramid& previous,
+            int64_t timestamp_ns);
+
+  // A pure rotation of at least min_rotation_sweep_deg, uninterrupted since the first frame.
+  bool isSweep() const { return !broken_ && keyframes_.size() >= 2 && sweep_deg_ >= options_.min_rotation_sweep_deg; }
+  bool broken() const { return broken_; }
+  double sweepDeg() const { return sweep_deg_; }  // largest angle between two keyframes' optical axes
+  // The current frame's rotation (world to camera), the last fit's median residual (pixels).
+  const Eigen::Matrix3d& rotation() const { return rotation_; }
+  double residualPx() const { return residual_px_; }
+  const std::vector<RotationKeyframe>& keyframes() const { return keyframes_; }
+  // Why this is not (or no longer) a rotation sweep; empty when isSweep().
+  std::string notSweepReason() const;
+
+ private:
+  void addKeyframe(const cv::Mat& image, const cv::Mat& grey, int64_t timestamp_ns);
+  void breakSweep(std::string why);
+
+  CameraIntrinsics intrinsics_;
+  CaptureOptions options_;
+  LkTracker tracker_;
+  std::vector<cv::Point2f> keyframe_pixels_, current_, next_, ideal_a_, ideal_b_;
+  std::vector<uchar> ok_;
+  size_t keyframe_corners_ = 0;  // detected in the last keyframe: a new one when half are lost
+  std::vector<RotationKeyframe> keyframes_;
+  Eigen::Matrix3d keyframe_rotation_ = Eigen::Matrix3d::Identity();
+  Eigen::Matrix3d rotation_ = Eigen::Matrix3d::Identity();
+  double sweep_deg_ = 0;
+  double residual_px_ = 0;
+  bool broken_ = false;
+  std::string why_broken_;
+  uint64_t frames_ = 0;
+};
+
+// The rotation that maps unit rays `from` onto `to` best (least squares, Kabsch), or with RANSAC
+// over pairs first: `inliers` gets the rays within `threshold_rad` of the fit. Needs 2 rays.
+Eigen::Matrix3d fitRotation(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to);
+Eigen::Matrix3d fitRotationRansac(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to,
+                                  double threshold_rad, std::vector<char>& inliers, unsigned seed = 1);
+
+// How far (median, pixels) the ideal pixels `second` are from `first` turned by the best pure
+// rotation fitting them (RANSAC): near 0 for a camera that only turned, whatever the depths; grows
+// with parallax. Infinity for fewer than 2 points.
+double medianOffRotationPx(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
+                           const std::vector<cv::Point2f>& second);
+
+// The model of a rotation sweep: its keyframes (poses R, centre 0) on a sphere of radius 1 about the
+// centre, a grid in azimuth and elevation (about the first camera's y and x axes) every 2.5 degrees,
+// kept where some keyframe sees it (its image grown by 15% on each side). Scene up is the first
+// camera's up (-y). metadata.camera_motion = "rotation". Throws std::invalid_argument on fewer than
+// 2 keyframes.
+TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes, const CameraIntrinsics& intrinsics);
+
+}  // namespace diminish
