@@ -187,6 +187,8 @@ json Daemon::status() const {
   if (mode_ == Mode::Diminishing)
     s["diminish"] = {{"pipeline_state", pipeline_state_ ? toString(*pipeline_state_) : "starting"},
                      {"frames_diminished", engine_->framesDiminished()}};
+  if (mode_ == Mode::Diminishing && engine_->stillViewShiftPx() >= 0)
+    s["diminish"]["still_view_shift_px"] = engine_->stillViewShiftPx();
   if (source_ended_) s["note"] = kSourceEnded;
   return s;
 }

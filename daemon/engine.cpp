@@ -1,6 +1,7 @@
 #include "daemon/engine.h"
 
 #include <algorithm>
+#include <cmath>
 #include <condition_variable>
 #include <filesystem>
 
@@ -359,10 +360,11 @@ void Engine::setCamera(const CameraIntrinsics& camera) {
 }
 
 void Engine::setModel(std::shared_ptr<const TexturedModel> model) {
-  onRender([model](RenderState& s) {
+  onRender([this, model](RenderState& s) {
     s.pipeline.reset();  // it refers to the old model
     s.pipeline_failed = false;
     s.model = model;
+    still_view_shift_px_ = -1;
     s.reported_state.reset();
   });
 }
@@ -549,6 +551,8 @@ void Engine::renderLoop() {
         s.last_diminished = r.diminished;
         s.last_state = toString(r.state);
         if (r.diminished) ++frames_diminished_;
+        if (r.pose && s.model && s.model->metadata.camera_motion == "still")
+          still_view_shift_px_ = diminish::stillViewShiftPx(*r.pose, s.pipeline->view());
         if (r.state == DiminishState::Relocalizing) ++frames_lost_;
         if (r.relocalized) ++relocalizations_;
         if (!s.reported_state || *s.reported_state != r.state) {

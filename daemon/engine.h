@@ -139,6 +139,10 @@ class Engine {
   uint64_t framesLost() const { return frames_lost_; }            // while diminishing, without a pose
   uint64_t relocalizations() const { return relocalizations_; }   // poses found again from the keyframes
   uint64_t framesSkipped() const { return frames_skipped_; }  // unreadable frames a replay passed over
+  // A still camera's model: how far (pixels, mean over the image's corners and centre) the last
+  // tracked view has moved from where it was captured (a knock of the camera); negative when
+  // unknown or the model is not a still camera's.
+  double stillViewShiftPx() const { return still_view_shift_px_; }
   std::optional<CameraIntrinsics> camera() const;
   double lastFrameMs() const { return last_frame_ms_; }
   // Per-frame processing time over the last kLatencyWindow frames (0 before the first frame).
@@ -187,6 +191,7 @@ class Engine {
   static constexpr size_t kMaxSkipReports = 8;
   std::set<std::string> skipped_reported_;  // capture thread only
   std::atomic<double> last_frame_ms_{0};
+  std::atomic<double> still_view_shift_px_{-1};
   // A fixed ring (no allocation per frame), copied and sorted only when status asks.
   static constexpr size_t kLatencyWindow = 512;
   mutable std::mutex latency_mutex_;

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -101,6 +103,19 @@ std::string StillCameraMonitor::notStillReason() const {
                     std::to_string(options_.min_still_frames) + ")";
   if (!last_reset_.empty()) why += "; the last still run ended because " + last_reset_;
   return why;
+}
+
+double stillViewShiftPx(const WorldToCamera& pose, const CameraIntrinsics& view) {
+  const double w = view.width, h = view.height;
+  const Eigen::Vector2d pixels[] = {{w / 4, h / 4}, {3 * w / 4, h / 4}, {w / 4, 3 * h / 4}, {3 * w / 4, 3 * h / 4}, {w / 2, h / 2}};
+  double sum = 0;
+  for (const Eigen::Vector2d& p : pixels) {
+    const Eigen::Vector3d on_plane((p.x() - view.cx) / view.fx, (p.y() - view.cy) / view.fy, 1);
+    const Eigen::Vector3d seen = pose.apply(on_plane);
+    if (seen.z() <= 0) return std::numeric_limits<double>::infinity();
+    sum += (Eigen::Vector2d(view.fx * seen.x() / seen.z() + view.cx, view.fy * seen.y() / seen.z() + view.cy) - p).norm();
+  }
+  return sum / double(std::size(pixels));
 }
 
 cv::Mat perPixelMedian(const std::vector<cv::Mat>& frames) {

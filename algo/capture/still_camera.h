@@ -72,6 +72,12 @@ class StillCameraMonitor {
 TexturedModel buildStillModel(const std::vector<cv::Mat>& frames, const CameraIntrinsics& intrinsics,
                               int64_t timestamp_ns);
 
+// How far the picture of a still camera's model has moved at `pose` (a knock): the mean distance,
+// in pixels of the pinhole `view`, between five points of the image (its centre and the centres of
+// its quarters) and where their points on the model's plane are seen at `pose`. A plane leaves
+// the pose's rotation and translation partly interchangeable; what they do to the picture is not.
+double stillViewShiftPx(const WorldToCamera& pose, const CameraIntrinsics& view);
+
 // The per-pixel median of `frames` (CV_8UC1 or CV_8UC3, same size and type); the lower middle one
 // for an even count.
 cv::Mat perPixelMedian(const std::vector<cv::Mat>& frames);

@@ -235,6 +235,11 @@ TEST(DaemonLifecycle, AStillCameraIsCapturedSavedAndDiminished) {
     ASSERT_TRUE(waitForStatus(socket, [](const json& s) { return s["source"]["ended"] == true; }, std::chrono::seconds(300), &status))
         << status.dump() << "\n" << daemon.log();
     EXPECT_GE(status["diminish"]["frames_diminished"].get<int>(), 3) << status.dump();
+    // The camera was not knocked: the view is where it was captured.
+    ASSERT_TRUE(status["diminish"].contains("still_view_shift_px")) << status.dump();
+    EXPECT_GE(status["diminish"]["still_view_shift_px"].get<double>(), 0.0);
+    EXPECT_LT(status["diminish"]["still_view_shift_px"].get<double>(), 1.0) << status.dump();
+    std::cout << "still camera: the picture moved " << status["diminish"]["still_view_shift_px"].get<double>() << " px\n";
     const CtlResult shot = ctl(socket, "snapshot last");
     ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
     EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "algo/capture/capture_session.h"
+#include "algo/capture/still_camera.h"
 #include "algo/diminish/diminish_pipeline.h"
 #include "algo/eval/dr_metrics.h"
 #include "algo/eval/occluder.h"
@@ -226,4 +227,51 @@ TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
   EXPECT_EQ(lost, 0u);
   EXPECT_EQ(scored, std::size(pans));
   EXPECT_GT(restored.psnr_mask, telea.psnr_mask + 6);
+}
+
+TEST(SyntheticStillCamera, AKnockIsTrackedWithin0_2Degrees) {
+  const auto photos = synth::defaultPhotographs(DIMINISH_SHARED_DIR, DIMINISH_VISP_IMAGES_DIR);
+  if (photos.empty()) GTEST_SKIP() << "no photographs to texture the synthetic scene";
+  if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
+  const CameraIntrinsics camera = CameraIntrinsics::pinhole(320, 240, 260, 260, 159.5, 119.5);
+  const synth::Scene scene = synth::tabletopScene(photos);
+  synth::RenderOptions render;
+  render.supersampling = 1;
+  render.noise_sigma = 2;
+  CaptureSession session(camera, CaptureOptions{});
+  const WorldToCamera mounted = panPose(-10, 0);
+  for (int i = 0; i < 12; ++i) {
+    render.seed = unsigned(i + 1);  // fresh sensor noise in every frame
+    ImageFrame f;
+    f.image = synth::renderView(scene, camera, mounted, render);
+    f.sequence = uint64_t(i);
+    f.timestamp_ns = i * kFrameIntervalNs;
+    session.feed(f);
+  }
+  ASSERT_EQ(session.noModelReason(), "");
+  session.finish();
+  ASSERT_EQ(session.model().metadata.camera_motion, "still");
+  DiminishPipeline pipeline(std::make_shared<const TexturedModel>(session.model()), camera, DiminishOptions{},
+                            RenderSettings{});
+  cv::Mat out;
+  // As mounted, then knocked: turned by up to a degree (a few pixels) and left there.
+  const std::pair<double, double> knocks[] = {{0, 0}, {0, 0}, {0.4, 0.2}, {0.8, 0.5}, {0.8, 0.5}, {1.0, -0.3}};
+  for (size_t j = 0; j < std::size(knocks); ++j) {
+    const WorldToCamera truth = panPose(-10 + knocks[j].first, knocks[j].second);
+    render.seed = unsigned(100 + j);
+    ImageFrame f;
+    f.image = synth::renderView(scene, camera, truth, render);
+    f.sequence = uint64_t(j);
+    const DiminishFrameResult r = pipeline.process(f, out);
+    ASSERT_TRUE(r.pose) << "knock " << j;
+    const Eigen::Matrix3d relative = truth.rotation * mounted.rotation.transpose();
+    const double error =
+        std::acos(std::clamp(((r.pose->rotation.transpose() * relative).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+    const double knock = std::acos(std::clamp((relative.trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+    // The knock as status reports it: about f * tan(knock) pixels.
+    const double shift = stillViewShiftPx(*r.pose, pipeline.view());
+    std::printf("still camera knocked %.2f deg: tracked within %.3f deg, picture moved %.2f px\n", knock, error, shift);
+    EXPECT_LE(error, 0.2) << "knock " << j;
+    EXPECT_NEAR(shift, camera.fx * std::tan(knock * M_PI / 180), 1.0) << "knock " << j;
+  }
 }
