@@ -202,8 +202,8 @@ void Daemon::useModel(std::shared_ptr<const TexturedModel> model, const std::str
 
 // ROIs from a file (the state file, a model's own): those that fail validation are left out, with
 // a log line each, and the others kept.
-std::vector<CylinderRoi> Daemon::usableRois(const std::vector<CylinderRoi>& rois, const std::string& from) const {
-  std::vector<CylinderRoi> usable;
+std::vector<Roi> Daemon::usableRois(const std::vector<Roi>& rois, const std::string& from) const {
+  std::vector<Roi> usable;
   for (size_t i = 0; i < rois.size(); ++i) {
     if (const std::string why = roiBoundsError(rois[i], roi_bounds_); !why.empty())
       logLine("ROI " + std::to_string(i) + " of " + from + " left out: " + why);
@@ -213,7 +213,7 @@ std::vector<CylinderRoi> Daemon::usableRois(const std::vector<CylinderRoi>& rois
   return usable;
 }
 
-void Daemon::setRois(std::vector<CylinderRoi> rois) {
+void Daemon::setRois(std::vector<Roi> rois) {
   rois_ = std::move(rois);
   engine_->setRois(rois_);
   event({{"type", "rois"}, {"count", rois_.size()}});

@@ -67,7 +67,7 @@ void PreviewFeed::offer(PreviewView view, int64_t now_ns, const cv::Mat& image, 
   work_.notify_one();
 }
 
-void PreviewFeed::setRois(std::vector<CylinderRoi> rois) {
+void PreviewFeed::setRois(std::vector<Roi> rois) {
   std::lock_guard lock(mutex_);
   rois_ = std::move(rois);
 }
@@ -97,7 +97,7 @@ void PreviewFeed::encodeLoop() {
   // offer() and the encoding here never touch the same memory.
   std::array<cv::Mat, kPreviewViews> images, masks;
   std::array<std::optional<Pose>, kPreviewViews> poses;
-  std::vector<CylinderRoi> rois;
+  std::vector<Roi> rois;
   std::unique_lock lock(mutex_);
   while (true) {
     work_.wait(lock, [&] {
@@ -123,7 +123,7 @@ void PreviewFeed::encodeLoop() {
 }
 
 void PreviewFeed::encode(PreviewView view, cv::Mat& image, const cv::Mat& mask, const std::optional<Pose>& at,
-                         const std::vector<CylinderRoi>& rois) {
+                         const std::vector<Roi>& rois) {
   if (image.empty()) return;
   cv::Mat bgr;
   if (image.channels() == 4) cv::cvtColor(image, bgr, cv::COLOR_BGRA2BGR);
@@ -147,7 +147,7 @@ void PreviewFeed::encode(PreviewView view, cv::Mat& image, const cv::Mat& mask, 
   if (at && !rois.empty() && at->view.width == bgr.cols && at->view.height == bgr.rows) {
     // Each ROI's silhouette at the frame's pose, drawn as its outline.
     // `bgr` may be the encoder's own buffer (swapped out of staging): drawing on it is safe.
-    for (const CylinderRoi& roi : rois) {
+    for (const Roi& roi : rois) {
       cv::Mat silhouette;
       try {
         if (!rasterizeRoi(roi, at->pose, at->view, silhouette)) continue;

@@ -57,7 +57,7 @@ class PreviewFeed {
              const std::optional<Pose>& at = std::nullopt);
 
   // ---- loop thread ----
-  void setRois(std::vector<CylinderRoi> rois);
+  void setRois(std::vector<Roi> rois);
 
   // ---- viewers (any thread) ----
   // While a Watch lives, its view is offered and encoded.
@@ -99,14 +99,14 @@ class PreviewFeed {
   };
   void encodeLoop();
   void encode(PreviewView view, cv::Mat& image, const cv::Mat& mask, const std::optional<Pose>& at,
-              const std::vector<CylinderRoi>& rois);
+              const std::vector<Roi>& rois);
 
   const int64_t min_interval_ns_;
   const int jpeg_quality_;
   std::array<ViewState, kPreviewViews> views_;
   std::mutex mutex_;
   std::condition_variable work_, published_;
-  std::vector<CylinderRoi> rois_;  // guarded by mutex_
+  std::vector<Roi> rois_;  // guarded by mutex_
   std::atomic<bool> stopping_{false};
   std::thread encoder_;
 };

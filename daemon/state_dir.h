@@ -18,7 +18,7 @@ std::string nameError(const std::string& name);
 
 struct PersistentState {
   std::string model;  // active model name; empty: none
-  std::vector<CylinderRoi> rois;
+  std::vector<Roi> rois;
 };
 
 class StateDir {

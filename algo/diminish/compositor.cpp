@@ -42,7 +42,7 @@ void RoiCompositor::setBlurRadius(int pixels) {
   blur_radius_ = pixels;
 }
 
-void RoiCompositor::buildMask(const std::vector<CylinderRoi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view) {
+void RoiCompositor::buildMask(const std::vector<Roi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view) {
   if (const std::string error = view.validationError(); !error.empty())
     throw std::invalid_argument("ROI mask: bad view intrinsics: " + error);
   const cv::Size size(view.width, view.height);
@@ -55,7 +55,7 @@ void RoiCompositor::buildMask(const std::vector<CylinderRoi>& rois, const WorldT
   roi_bounds_ = blend_bounds_ = cv::Rect();
   empty_ = true;
 
-  for (const CylinderRoi& roi : rois) {
+  for (const Roi& roi : rois) {
     cv::Rect filled;
     if (rasterizeRoi(roi, pose, view, mask_, filled)) roi_bounds_ = unite(roi_bounds_, filled);
   }

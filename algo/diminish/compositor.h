@@ -24,7 +24,7 @@ class RoiCompositor {
   // The union of the ROIs' projections, dilated by the blur radius so alpha is 1 over the whole ROI, then box-blurred.
   // Alpha is therefore 255 on every mask pixel and 0 beyond twice the blur radius (Chebyshev distance) from the
   // mask. Work is limited to the ROIs' bounding box plus that margin. Throws what rasterizeRoi throws.
-  void buildMask(const std::vector<CylinderRoi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view);
+  void buildMask(const std::vector<Roi>& rois, const WorldToCamera& pose, const CameraIntrinsics& view);
   // out = alpha * ibr + (1 - alpha) * live; where the IBR has no coverage (alpha channel 0) the live pixel stays.
   // live_bgr CV_8UC3, ibr_bgra CV_8UC4 of the same size. No allocation once sizes settle.
   // The IBR's own alpha scales the blend (alpha * ibr_alpha / 255), so partial coverage blends partially. `out_bgr`

@@ -179,8 +179,8 @@ void DiminishPipeline::finishPhotometric() {
   if (worker_ && worker_->finish()) renderer_.setColourRatios(photometric_.ratios());
 }
 
-void DiminishPipeline::setRois(std::vector<CylinderRoi> rois) {
-  for (const CylinderRoi& roi : rois) {
+void DiminishPipeline::setRois(std::vector<Roi> rois) {
+  for (const Roi& roi : rois) {
     const std::string why = roiValidationError(roi);
     if (!why.empty()) throw std::invalid_argument("diminish: bad ROI: " + why);
   }
@@ -188,9 +188,14 @@ void DiminishPipeline::setRois(std::vector<CylinderRoi> rois) {
   restartStaleCheck();  // another ring around another object
 }
 
-std::optional<CylinderRoi> DiminishPipeline::placeRoi(cv::Point2f pixel, double radius_px, double height_px) const {
+std::optional<Roi> DiminishPipeline::placeRoi(cv::Point2f pixel, double radius_px, double height_px) const {
   if (!ibr_.valid() || !up_ || state_ == DiminishState::Relocalizing) return std::nullopt;
   return placeRoiAtPixelSized(pixel, radius_px, height_px, ibr_.depth, ibr_.intrinsics, ibr_.pose, *up_);
+}
+
+std::optional<Roi> DiminishPipeline::placeRegion(const std::vector<cv::Point2f>& outline) const {
+  if (!ibr_.valid() || state_ == DiminishState::Relocalizing) return std::nullopt;
+  return placeRegionRoi(outline, ibr_.depth, ibr_.intrinsics, ibr_.pose);
 }
 
 void DiminishPipeline::waitRelocalization() {

@@ -122,11 +122,14 @@ class DiminishPipeline {
   DiminishPipeline(const DiminishPipeline&) = delete;
   DiminishPipeline& operator=(const DiminishPipeline&) = delete;
 
-  void setRois(std::vector<CylinderRoi> rois);
-  const std::vector<CylinderRoi>& rois() const { return rois_; }
+  void setRois(std::vector<Roi> rois);
+  const std::vector<Roi>& rois() const { return rois_; }
   // Places an ROI where the user clicked (see placeRoiAtPixelSized), through the depth of the
   // last IBR frame; nullopt when there is no pose or no surface under the pixel.
-  std::optional<CylinderRoi> placeRoi(cv::Point2f pixel, double radius_px, double height_px) const;
+  std::optional<Roi> placeRoi(cv::Point2f pixel, double radius_px, double height_px) const;
+  // An image region drawn on the output (see placeRegionRoi), through the same depth; nullopt
+  // when there is no pose or no surface under any of its points.
+  std::optional<Roi> placeRegion(const std::vector<cv::Point2f>& outline) const;
   // The scene's up axis: the model's own, else estimated from its dominant plane.
   const std::optional<Eigen::Vector3d>& sceneUp() const { return up_; }
 
@@ -186,7 +189,7 @@ class DiminishPipeline {
   RoiCompositor compositor_;
   PhotometricRegistration photometric_;
   std::optional<Eigen::Vector3d> up_;
-  std::vector<CylinderRoi> rois_;
+  std::vector<Roi> rois_;
 
   DiminishState state_ = DiminishState::Relocalizing;
   bool have_pose_ = false;

@@ -1,6 +1,7 @@
 #include "algo/diminish/roi.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <iomanip>
 #include <limits>
@@ -54,8 +55,8 @@ std::optional<SurfacePoint> backProject(cv::Point2f pixel, const cv::Mat& depth,
   return SurfacePoint{pose.inverse().apply(in_camera), z};
 }
 
-CylinderRoi makeRoi(const Eigen::Vector3d& base, const Eigen::Vector3d& up, double radius, double height) {
-  CylinderRoi roi;
+Roi makeRoi(const Eigen::Vector3d& base, const Eigen::Vector3d& up, double radius, double height) {
+  Roi roi;
   roi.base_centre = base;
   roi.axis = up.normalized();
   roi.radius = radius;
@@ -119,11 +120,86 @@ struct RasterScratch {
   std::vector<Eigen::Vector3d> bottom, top, face, clipped;
   std::vector<Eigen::Vector2d> projected, hull;
   std::vector<cv::Point> polygon;
+  std::vector<double> crossings;
 };
+
+constexpr int kSubPixelShift = 8;  // sub-pixel vertices for OpenCV's polygon fills
+
+cv::Point subPixel(const Eigen::Vector2d& p) {
+  return {static_cast<int>(std::lround(p.x() * (1 << kSubPixelShift))), static_cast<int>(std::lround(p.y() * (1 << kSubPixelShift)))};
+}
+
+// The view frustum, one pixel wider than the image so that a polygon's edges fall outside it,
+// and a near plane at `near`.
+std::array<ClipPlane, 5> frustumPlanes(const CameraIntrinsics& view, double near) {
+  return {{
+      {{0, 0, 1}, -near},
+      {{view.fx, 0, view.cx + 1}, 0},
+      {{-view.fx, 0, view.width - view.cx}, 0},
+      {{0, view.fy, view.cy + 1}, 0},
+      {{0, -view.fy, view.height - view.cy}, 0},
+  }};
+}
+
+bool rasterizeRegion(const Roi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask, cv::Rect& filled) {
+  thread_local RasterScratch s;
+  s.face.clear();
+  double reach = 0;
+  for (const Eigen::Vector3d& p : roi.outline) {
+    s.face.push_back(pose.apply(p));
+    reach = std::max(reach, s.face.back().norm());
+  }
+  for (const ClipPlane& plane : frustumPlanes(view, 1e-6 * reach)) {
+    clipPolygon(s.face, plane, s.clipped);
+    std::swap(s.face, s.clipped);
+    if (s.face.size() < 3) return false;
+  }
+  s.projected.clear();
+  Eigen::Vector2d low(INFINITY, INFINITY), high(-INFINITY, -INFINITY);
+  for (const Eigen::Vector3d& p : s.face) {
+    s.projected.emplace_back(view.fx * p.x() / p.z() + view.cx, view.fy * p.y() / p.z() + view.cy);
+    low = low.cwiseMin(s.projected.back()), high = high.cwiseMax(s.projected.back());
+  }
+  const cv::Rect image(0, 0, view.width, view.height);
+  filled = cv::Rect(cv::Point(int(std::floor(low.x())) - 1, int(std::floor(low.y())) - 1),
+                    cv::Point(int(std::ceil(high.x())) + 2, int(std::ceil(high.y())) + 2)) & image;
+  if (filled.empty()) return false;
+  // The outline may be concave: an even-odd scanline fill of the pixel centres inside (cv::fillPoly
+  // would allocate its edge table every frame), then its edges, which add the pixels it crosses.
+  const size_t n = s.projected.size();
+  for (int y = filled.y; y < filled.y + filled.height; ++y) {
+    s.crossings.clear();
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector2d& a = s.projected[i];
+      const Eigen::Vector2d& b = s.projected[(i + 1) % n];
+      if ((a.y() <= y) != (b.y() <= y)) s.crossings.push_back(a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y()));
+    }
+    std::sort(s.crossings.begin(), s.crossings.end());
+    uint8_t* row = mask.ptr<uint8_t>(y);
+    for (size_t i = 0; i + 1 < s.crossings.size(); i += 2) {
+      const int x0 = std::max(filled.x, int(std::ceil(s.crossings[i])));
+      const int x1 = std::min(filled.x + filled.width - 1, int(std::floor(s.crossings[i + 1])));
+      if (x0 <= x1) std::fill(row + x0, row + x1 + 1, uint8_t(255));
+    }
+  }
+  for (size_t i = 0; i < n; ++i)
+    cv::line(mask, subPixel(s.projected[i]), subPixel(s.projected[(i + 1) % n]), cv::Scalar(255), 1, cv::LINE_8, kSubPixelShift);
+  return true;
+}
+
+double polygonArea(const std::vector<cv::Point2f>& polygon) {
+  double twice = 0;
+  for (size_t i = 0; i < polygon.size(); ++i) {
+    const cv::Point2f& a = polygon[i];
+    const cv::Point2f& b = polygon[(i + 1) % polygon.size()];
+    twice += double(a.x) * b.y - double(b.x) * a.y;
+  }
+  return std::abs(twice) / 2;
+}
 
 }  // namespace
 
-std::optional<CylinderRoi> placeRoiAtPixel(cv::Point2f pixel, const cv::Mat& depth, const CameraIntrinsics& view,
+std::optional<Roi> placeRoiAtPixel(cv::Point2f pixel, const cv::Mat& depth, const CameraIntrinsics& view,
                                            const WorldToCamera& pose, const Eigen::Vector3d& up, double radius,
                                            double height) {
   checkPlacementInputs(depth, view, up);
@@ -134,7 +210,7 @@ std::optional<CylinderRoi> placeRoiAtPixel(cv::Point2f pixel, const cv::Mat& dep
   return makeRoi(surface->world, up, radius, height);
 }
 
-std::optional<CylinderRoi> placeRoiAtPixelSized(cv::Point2f pixel, double radius_px, double height_px, const cv::Mat& depth,
+std::optional<Roi> placeRoiAtPixelSized(cv::Point2f pixel, double radius_px, double height_px, const cv::Mat& depth,
                                                 const CameraIntrinsics& view, const WorldToCamera& pose,
                                                 const Eigen::Vector3d& up) {
   checkPlacementInputs(depth, view, up);
@@ -145,8 +221,62 @@ std::optional<CylinderRoi> placeRoiAtPixelSized(cv::Point2f pixel, double radius
   return makeRoi(surface->world, up, radius_px * surface->z / view.fx, height_px * surface->z / view.fy);
 }
 
-CylinderRoi adjustRoi(const CylinderRoi& roi, const RoiAdjustment& adjustment) {
-  CylinderRoi out = roi;
+std::optional<Roi> placeRegionRoi(const std::vector<cv::Point2f>& outline, const cv::Mat& depth, const CameraIntrinsics& view,
+                                  const WorldToCamera& pose) {
+  checkPlacementInputs(depth, view, Eigen::Vector3d::UnitZ());
+  if (outline.size() < 3 || outline.size() > kMaxRoiOutlinePoints)
+    throw std::invalid_argument("an image region needs 3 to " + std::to_string(kMaxRoiOutlinePoints) + " points (got " +
+                                std::to_string(outline.size()) + ")");
+  std::vector<cv::Point2f> inside;
+  inside.reserve(outline.size());
+  for (const cv::Point2f& p : outline) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y)) throw std::invalid_argument("an image region's points must be finite");
+    inside.emplace_back(std::clamp(p.x, 0.f, float(view.width - 1)), std::clamp(p.y, 0.f, float(view.height - 1)));
+  }
+  if (polygonArea(inside) < 1) throw std::invalid_argument("the image region encloses no area inside the picture");
+
+  std::vector<std::optional<SurfacePoint>> surface;
+  std::vector<double> depths;
+  for (const cv::Point2f& p : inside) {
+    surface.push_back(backProject(p, depth, view, pose));
+    if (surface.back()) depths.push_back(surface.back()->z);
+  }
+  if (depths.empty()) return std::nullopt;
+  std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
+  const double median_depth = depths[depths.size() / 2];
+  const CameraToWorld to_world = pose.inverse();
+  Roi roi;
+  for (size_t i = 0; i < inside.size(); ++i)
+    roi.outline.push_back(surface[i] ? surface[i]->world
+                                     : to_world.apply(view.unproject(Eigen::Vector2d(inside[i].x, inside[i].y)) * median_depth));
+  return roi;
+}
+
+std::vector<cv::Point2f> ellipseOutline(cv::Point2f centre, cv::Size2f radii, double angle_deg, int points) {
+  if (!std::isfinite(centre.x) || !std::isfinite(centre.y) || !std::isfinite(angle_deg))
+    throw std::invalid_argument("an ellipse's centre and angle must be finite");
+  if (!std::isfinite(radii.width) || !std::isfinite(radii.height) || !(radii.width > 0) || !(radii.height > 0))
+    throw std::invalid_argument("an ellipse's radii must be finite and positive");
+  if (points < 8) throw std::invalid_argument("an ellipse needs at least 8 points");
+  const double angle = angle_deg * M_PI / 180, c = std::cos(angle), s = std::sin(angle);
+  // The polygon circumscribes the ellipse (vertices at r / cos(pi / n)), so that it never cuts into it.
+  const double grow = 1 / std::cos(M_PI / points);
+  std::vector<cv::Point2f> outline;
+  for (int i = 0; i < points; ++i) {
+    const double t = 2 * M_PI * i / points;
+    const double x = grow * radii.width * std::cos(t), y = grow * radii.height * std::sin(t);
+    outline.emplace_back(float(centre.x + c * x - s * y), float(centre.y + s * x + c * y));
+  }
+  return outline;
+}
+
+Roi adjustRoi(const Roi& roi, const RoiAdjustment& adjustment) {
+  Roi out = roi;
+  if (roi.isRegion()) {
+    if (adjustment.move.allFinite())
+      for (Eigen::Vector3d& p : out.outline) p += adjustment.move;
+    return out;
+  }
   const double angle = adjustment.tilt.norm();
   if (angle > 0 && std::isfinite(angle))
     out.axis = (Eigen::AngleAxisd(angle, adjustment.tilt / angle) * roi.axis).normalized();
@@ -157,7 +287,23 @@ CylinderRoi adjustRoi(const CylinderRoi& roi, const RoiAdjustment& adjustment) {
   return out;
 }
 
-std::string roiValidationError(const CylinderRoi& roi) {
+std::string regionAdjustmentError(const RoiAdjustment& adjustment) {
+  if (adjustment.radius_delta != 0 || adjustment.height_delta != 0 || !adjustment.tilt.isZero())
+    return "it is an image region: it can only be moved (draw it again to change its shape)";
+  return {};
+}
+
+std::string roiValidationError(const Roi& roi) {
+  if (roi.isRegion()) {
+    if (roi.outline.size() < 3 || roi.outline.size() > kMaxRoiOutlinePoints)
+      return "an image region's outline has " + std::to_string(roi.outline.size()) + " points (3 to " +
+             std::to_string(kMaxRoiOutlinePoints) + ")";
+    for (const Eigen::Vector3d& p : roi.outline)
+      if (!p.allFinite()) return "an image region's outline point is not finite";
+    for (const Eigen::Vector3d& p : roi.outline)
+      if (p != roi.outline.front()) return {};
+    return "an image region's outline points are all the same";
+  }
   if (!roi.base_centre.allFinite()) return "the base centre is not finite";
   if (!roi.axis.allFinite()) return "the axis is not finite";
   if (std::abs(roi.axis.norm() - 1.0) > 1e-6) return "the axis is not a unit vector (length " + std::to_string(roi.axis.norm()) + ")";
@@ -179,7 +325,7 @@ RoiBounds roiBoundsOf(const TexturedModel& model) {
   return bounds;
 }
 
-std::string roiBoundsError(const CylinderRoi& roi, const RoiBounds& bounds) {
+std::string roiBoundsError(const Roi& roi, const RoiBounds& bounds) {
   if (std::string why = roiValidationError(roi); !why.empty()) return why;
   if (!(bounds.extent > 0)) return {};
   const double reach = RoiBounds::kReach * bounds.extent;
@@ -189,6 +335,12 @@ std::string roiBoundsError(const CylinderRoi& roi, const RoiBounds& bounds) {
     return s.str();
   };
   const std::string limit = " (the model spans " + number(bounds.extent) + " units; the limit is " + number(reach) + ")";
+  if (roi.isRegion()) {
+    for (const Eigen::Vector3d& p : roi.outline)
+      if ((p - bounds.centre).norm() > reach)
+        return "an outline point is " + number((p - bounds.centre).norm()) + " units from the model" + limit;
+    return {};
+  }
   if ((roi.base_centre - bounds.centre).norm() > reach)
     return "the base centre is " + number((roi.base_centre - bounds.centre).norm()) + " units from the model" + limit;
   if (roi.radius > reach) return "the radius " + number(roi.radius) + " is far larger than the model" + limit;
@@ -196,12 +348,12 @@ std::string roiBoundsError(const CylinderRoi& roi, const RoiBounds& bounds) {
   return {};
 }
 
-bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask) {
+bool rasterizeRoi(const Roi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask) {
   cv::Rect filled;
   return rasterizeRoi(roi, pose, view, mask, filled);
 }
 
-bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask,
+bool rasterizeRoi(const Roi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask,
                   cv::Rect& filled) {
   filled = cv::Rect();
   if (const std::string error = roiValidationError(roi); !error.empty())
@@ -212,6 +364,7 @@ bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const Camer
   if (mask.empty()) mask = cv::Mat::zeros(view.height, view.width, CV_8U);
   if (mask.type() != CV_8U || mask.cols != view.width || mask.rows != view.height)
     throw std::invalid_argument("rasterizing a ROI: the mask must be CV_8U of the view's size");
+  if (roi.isRegion()) return rasterizeRegion(roi, pose, view, mask, filled);
 
   thread_local RasterScratch s;
   // The prism circumscribing the cylinder, in camera coordinates.
@@ -227,16 +380,8 @@ bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const Camer
     s.top[i] = s.bottom[i] + roi.height * axis;
   }
 
-  // The view frustum, one pixel wider than the image so that the hull's edges fall outside it,
-  // and a near plane far closer than anything the cylinder's size could make visible.
-  const double near = 1e-6 * (centre.norm() + roi.radius + roi.height);
-  const ClipPlane planes[] = {
-      {{0, 0, 1}, -near},
-      {{view.fx, 0, view.cx + 1}, 0},
-      {{-view.fx, 0, view.width - view.cx}, 0},
-      {{0, view.fy, view.cy + 1}, 0},
-      {{0, -view.fy, view.height - view.cy}, 0},
-  };
+  // A near plane far closer than anything the cylinder's size could make visible.
+  const std::array<ClipPlane, 5> planes = frustumPlanes(view, 1e-6 * (centre.norm() + roi.radius + roi.height));
   bool all_inside = true;
   for (int i = 0; i < kPrismSides && all_inside; ++i)
     for (const ClipPlane& plane : planes)
@@ -295,11 +440,9 @@ bool rasterizeRoi(const CylinderRoi& roi, const WorldToCamera& pose, const Camer
   const int y1 = std::min(view.height - 1, static_cast<int>(std::floor(high.y())));
   if (x0 > x1 || y0 > y1) return false;
 
-  constexpr int kShift = 8;  // sub-pixel vertices for fillConvexPoly
   s.polygon.clear();
-  for (const auto& p : s.hull)
-    s.polygon.emplace_back(static_cast<int>(std::lround(p.x() * (1 << kShift))), static_cast<int>(std::lround(p.y() * (1 << kShift))));
-  cv::fillConvexPoly(mask, s.polygon.data(), static_cast<int>(s.polygon.size()), cv::Scalar(255), cv::LINE_8, kShift);
+  for (const auto& p : s.hull) s.polygon.push_back(subPixel(p));
+  cv::fillConvexPoly(mask, s.polygon.data(), static_cast<int>(s.polygon.size()), cv::Scalar(255), cv::LINE_8, kSubPixelShift);
   // fillConvexPoly may reach a pixel past the centres: one pixel of margin.
   filled = cv::Rect(cv::Point(x0 - 1, y0 - 1), cv::Point(x1 + 2, y1 + 2)) & cv::Rect(0, 0, view.width, view.height);
   return true;

@@ -260,12 +260,12 @@ void renderOccluder(const BoxOccluder& box, const WorldToCamera& pose, const Cam
   }
 }
 
-CylinderRoi boundingCylinder(const BoxOccluder& box, double margin) {
+Roi boundingCylinder(const BoxOccluder& box, double margin) {
   if (const std::string why = box.validationError(); !why.empty())
     throw std::invalid_argument("boundingCylinder: bad box: " + why);
   if (!std::isfinite(margin) || margin < 0)
     throw std::invalid_argument("boundingCylinder: margin " + std::to_string(margin) + " is not a finite value >= 0");
-  CylinderRoi roi;
+  Roi roi;
   roi.base_centre = box.base_centre;
   roi.axis = box.up;
   roi.radius = 0.5 * std::hypot(box.width, box.depth) * (1 + margin);

@@ -58,6 +58,6 @@ void renderOccluder(const BoxOccluder& box, const WorldToCamera& pose, const Cam
 // The smallest upright cylinder (axis = up) containing the box, grown by `margin` (fraction): the ROI a user would draw.
 // Its radius is half the box's diagonal footprint and its height the box's, both times (1 + margin);
 // the base stays on the supporting surface.
-CylinderRoi boundingCylinder(const BoxOccluder& box, double margin = 0.1);
+Roi boundingCylinder(const BoxOccluder& box, double margin = 0.1);
 
 }  // namespace diminish::eval

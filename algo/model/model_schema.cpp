@@ -97,6 +97,11 @@ CREATE TABLE keyframe_features (
 ALTER TABLE model ADD COLUMN camera_motion TEXT;
 )sql",
      nullptr},
+    {6, "image-region ROIs (an outline on the model's surface)",
+     R"sql(
+ALTER TABLE rois ADD COLUMN outline BLOB;
+)sql",
+     nullptr},
 };
 
 void exec(sqlite3* db, const std::string& sql, const std::string& what) {

@@ -16,7 +16,7 @@ namespace diminish::model_schema {
 // PRAGMA application_id of every model file: "DIMI". A SQLite file without it is not a model.
 constexpr int32_t kApplicationId = 0x44494D49;
 // PRAGMA user_version written by this build; it reads every version from 1 to this one.
-constexpr int kCurrentFormatVersion = 5;
+constexpr int kCurrentFormatVersion = 6;
 
 // The schema format version 1 created (historical: never edit it).
 extern const char* const kVersion1Sql;

@@ -390,7 +390,14 @@ std::string metadataProblem(const ModelMetadata& metadata) {
   return "";
 }
 
-std::string roiProblem(const CylinderRoi& roi) {
+std::string roiProblem(const Roi& roi) {
+  if (roi.isRegion()) {
+    if (roi.outline.size() < 3 || roi.outline.size() > kMaxRoiOutlinePoints)
+      return "has an outline of " + std::to_string(roi.outline.size()) + " points (3 to " + std::to_string(kMaxRoiOutlinePoints) + ")";
+    for (const Eigen::Vector3d& p : roi.outline)
+      if (!p.allFinite()) return "has an outline point that is not finite";
+    return "";
+  }
   if (!roi.base_centre.allFinite() || !roi.axis.allFinite() || !std::isfinite(roi.radius) || !std::isfinite(roi.height))
     return "is not finite";
   if (roi.radius <= 0 || roi.height <= 0) return "has a radius or height that is not positive";
@@ -778,18 +785,36 @@ std::optional<Eigen::Vector3d> ModelStore::readSceneUp() const {
   return up;
 }
 
-std::vector<CylinderRoi> ModelStore::readRois() const {
+std::vector<Roi> ModelStore::readRois() const {
   Statement rows(db_, path_,
-                 "SELECT id, base_x, base_y, base_z, axis_x, axis_y, axis_z, radius, height FROM rois ORDER BY id");
-  std::vector<CylinderRoi> rois;
+                 "SELECT id, base_x, base_y, base_z, axis_x, axis_y, axis_z, radius, height, outline FROM rois ORDER BY id");
+  std::vector<Roi> rois;
   while (rows.step()) {
-    CylinderRoi roi;
+    Roi roi;
+    const std::string which = "region of interest " + std::to_string(rows.integer(0));
+    if (!rows.isNull(9)) {  // NULL: a cylinder (every ROI before format 6)
+      // The outline: x, y, z of each point as little-endian float64 (model units).
+      const uint8_t* blob = rows.blob(9);  // before its size, as SQLite advises
+      const size_t bytes = rows.bytes(9);
+      if (bytes % (3 * sizeof(double)) != 0 || bytes / (3 * sizeof(double)) > kMaxRoiOutlinePoints)
+        fail(which + " has an outline blob of " + std::to_string(bytes) + " bytes (24 per point, 3 to " +
+             std::to_string(kMaxRoiOutlinePoints) + " points)");
+      for (size_t at = 0; at < bytes; at += 3 * sizeof(double)) {
+        double xyz[3];
+        std::memcpy(xyz, blob + at, sizeof(xyz));
+        roi.outline.emplace_back(xyz[0], xyz[1], xyz[2]);
+      }
+      const std::string problem = roiProblem(roi);
+      if (!problem.empty()) fail(which + " " + problem);
+      rois.push_back(std::move(roi));
+      continue;
+    }
     roi.base_centre = {rows.real(1), rows.real(2), rows.real(3)};
     roi.axis = {rows.real(4), rows.real(5), rows.real(6)};
     roi.radius = rows.real(7);
     roi.height = rows.real(8);
     const std::string problem = roiProblem(roi);
-    if (!problem.empty()) fail("region of interest " + std::to_string(rows.integer(0)) + " " + problem);
+    if (!problem.empty()) fail(which + " " + problem);
     if (std::abs(roi.axis.norm() - 1) > 1e-6) fail("region of interest " + std::to_string(rows.integer(0)) + " has an axis that is not a unit vector");
     rois.push_back(roi);
   }
@@ -985,7 +1010,7 @@ void ModelStore::writeSceneUp(const std::optional<Eigen::Vector3d>& up) {
   transaction.commit();
 }
 
-void ModelStore::writeRois(const std::vector<CylinderRoi>& rois) {
+void ModelStore::writeRois(const std::vector<Roi>& rois) {
   requireWritable("write regions of interest");
   for (size_t i = 0; i < rois.size(); ++i) {
     const std::string problem = roiProblem(rois[i]);
@@ -994,15 +1019,31 @@ void ModelStore::writeRois(const std::vector<CylinderRoi>& rois) {
   Transaction transaction(db_, path_);
   exec(db_, path_, "DELETE FROM rois");
   Statement insert(db_, path_,
-                   "INSERT INTO rois (id, base_x, base_y, base_z, axis_x, axis_y, axis_z, radius, height) "
-                   "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
+                   "INSERT INTO rois (id, base_x, base_y, base_z, axis_x, axis_y, axis_z, radius, height, outline) "
+                   "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
+  std::vector<uint8_t> outline;  // bound without a copy (SQLITE_STATIC): it must outlive the step
   for (size_t i = 0; i < rois.size(); ++i) {
-    const Eigen::Vector3d axis = rois[i].axis.normalized();
+    const Roi& roi = rois[i];
     insert.bind(1, int64_t(i));
-    for (int k = 0; k < 3; ++k) insert.bind(2 + k, rois[i].base_centre[k]);
-    for (int k = 0; k < 3; ++k) insert.bind(5 + k, axis[k]);
-    insert.bind(8, rois[i].radius);
-    insert.bind(9, rois[i].height);
+    if (roi.isRegion()) {
+      // The cylinder columns are NOT NULL (format 2): a region stores its centroid and zeros.
+      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+      for (const Eigen::Vector3d& p : roi.outline) centroid += p / double(roi.outline.size());
+      for (int k = 0; k < 3; ++k) insert.bind(2 + k, centroid[k]);
+      for (int k = 0; k < 3; ++k) insert.bind(5 + k, Eigen::Vector3d::UnitZ()[k]);
+      insert.bind(8, 0.0);
+      insert.bind(9, 0.0);
+      outline.resize(roi.outline.size() * 3 * sizeof(double));
+      for (size_t i = 0; i < roi.outline.size(); ++i) std::memcpy(outline.data() + i * 3 * sizeof(double), roi.outline[i].data(), 3 * sizeof(double));
+      insert.bindBlob(10, outline);
+    } else {
+      const Eigen::Vector3d axis = roi.axis.normalized();
+      for (int k = 0; k < 3; ++k) insert.bind(2 + k, roi.base_centre[k]);
+      for (int k = 0; k < 3; ++k) insert.bind(5 + k, axis[k]);
+      insert.bind(8, roi.radius);
+      insert.bind(9, roi.height);
+      insert.bindNull(10);
+    }
     insert.step();
     insert.reset();
   }

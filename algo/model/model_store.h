@@ -81,7 +81,7 @@ class ModelStore {
   void writeColourRatios(const std::vector<ColourRatio>& ratios);
   void writeMetadata(const ModelMetadata& metadata);
   void writeSceneUp(const std::optional<Eigen::Vector3d>& up);  // normalised when stored
-  void writeRois(const std::vector<CylinderRoi>& rois);          // axes normalised when stored
+  void writeRois(const std::vector<Roi>& rois);          // axes normalised when stored
   // Replaces the relocalization features of keyframe `id` (format 4); empty features remove them.
   // appendKeyframe stores a keyframe's own features too.
   void writeKeyframeFeatures(int64_t id, const RelocalizationFeatures& features);
@@ -96,7 +96,7 @@ class ModelStore {
   std::vector<Triangle> readTriangles() const;
   std::vector<ColourRatio> readColourRatios() const;
   std::optional<Eigen::Vector3d> readSceneUp() const;
-  std::vector<CylinderRoi> readRois() const;
+  std::vector<Roi> readRois() const;
   // The stored relocalization features by keyframe id (keyframes without any are absent).
   std::map<int64_t, RelocalizationFeatures> readKeyframeFeatures() const;
   // Everything, images decoded and triangle fans built (fans are derived, never stored).

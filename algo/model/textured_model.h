@@ -68,17 +68,26 @@ struct ModelMetadata {
   std::string camera_motion = "parallax";
 };
 
-// A region of interest shaped as an upright cylinder around the object to diminish, in model
-// units and world coordinates: the disc of `radius` centred on `base_centre` is swept `height`
-// along the unit `axis` (the base sits on the supporting surface, the axis usually points up).
-struct CylinderRoi {
+// A region of interest: where the object to diminish is, in model units and world coordinates.
+// Two shapes:
+// - a cylinder (section 4.2): the disc of `radius` centred on `base_centre` is swept `height`
+//   along the unit `axis` (the base sits on the supporting surface, the axis usually points up);
+// - an image region (format 6), when `outline` is not empty: the closed polygon through these
+//   points (3 to kMaxRoiOutlinePoints), drawn on the picture and back-projected onto the model's
+//   surface. Made for fixed and pan-tilt cameras, where the picture is the natural place to mark
+//   an object; on a camera that moves it stays on the background surface, as a poster on a wall
+//   would. The cylinder fields are then unused.
+struct Roi {
   Eigen::Vector3d base_centre = Eigen::Vector3d::Zero();
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
   double radius = 0;
   double height = 0;
+  std::vector<Eigen::Vector3d> outline;
 
-  bool operator==(const CylinderRoi&) const = default;
+  bool isRegion() const { return !outline.empty(); }
+  bool operator==(const Roi&) const = default;
 };
+constexpr size_t kMaxRoiOutlinePoints = 256;
 
 struct TexturedModel {
   ModelMetadata metadata;
@@ -89,7 +98,7 @@ struct TexturedModel {
   std::vector<TriangleFan> fans;           // derived from triangles; one per vertex
   // Unit vector pointing up in the scene (against gravity), world coordinates; empty when unknown.
   std::optional<Eigen::Vector3d> scene_up;
-  std::vector<CylinderRoi> rois;           // the objects to diminish, when chosen with the model
+  std::vector<Roi> rois;           // the objects to diminish, when chosen with the model
 };
 
 // Builds the N triangle fans from the triangle list (each vertex: incident triangles, one ring).

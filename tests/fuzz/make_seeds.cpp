@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   store.writeGeometry({{0, 0, 2}, {1, 0, 2}, {0, 1, 2}, {1, 1, 2.5f}}, {{0, 1, 2}, {1, 3, 2}});
   store.writeColourRatios({{1, 1, 1}, {1.1f, 1, 0.9f}, {1, 1, 1}, {1, 1, 1}});
   store.writeSceneUp(Eigen::Vector3d(0, -1, 0));
-  CylinderRoi roi;
+  Roi roi;
   roi.base_centre = {0.5, 0.5, 2};
   roi.axis = {0, -1, 0};
   roi.radius = 0.1;

@@ -102,7 +102,7 @@ int main(int argc, char** argv) {
       cv::imwrite((out / "mask" / name).string(), pinhole_mask);
       ++written;
     }
-    const CylinderRoi roi = eval::boundingCylinder(*box, 0.15);
+    const Roi roi = eval::boundingCylinder(*box, 0.15);
     const nlohmann::json j = {{"rois",
                                {{{"base", {roi.base_centre.x(), roi.base_centre.y(), roi.base_centre.z()}},
                                  {"axis", {roi.axis.x(), roi.axis.y(), roi.axis.z()}},

@@ -232,11 +232,11 @@ void run(const RunArgs& a) {
   // The pipelines share the model and keep it alive; --save-model writes a copy with the ROIs.
   const auto shared_model = std::make_shared<const TexturedModel>(std::move(model));
 
-  std::vector<CylinderRoi> rois = shared_model->rois;
-  std::vector<CylinderRoi> given;  // --cylinder: their axis is the scene's up, known once the pipeline is made
+  std::vector<Roi> rois = shared_model->rois;
+  std::vector<Roi> given;  // --cylinder: their axis is the scene's up, known once the pipeline is made
   for (const std::string& c : a.cylinders) {
     const auto v = parseNumbers(c, 5, "--cylinder");
-    CylinderRoi roi;
+    Roi roi;
     roi.base_centre = {v[0], v[1], v[2]};
     roi.radius = v[3];
     roi.height = v[4];
@@ -265,7 +265,7 @@ void run(const RunArgs& a) {
   DiminishPipeline pipeline(shared_model, camera, options, render);
   if (!given.empty() && !pipeline.sceneUp())
     throw std::runtime_error("--cylinder: the model has no up axis (no dominant plane found)");
-  for (CylinderRoi& roi : given) {
+  for (Roi& roi : given) {
     roi.axis = *pipeline.sceneUp();
     rois.push_back(roi);
   }

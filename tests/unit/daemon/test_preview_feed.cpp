@@ -99,7 +99,7 @@ TEST(PreviewFeed, TheRoiOutlineIsDrawnAtTheFramesPose) {
   PreviewFeed feed(15);
   PreviewFeed::Watch watch(feed, PreviewView::Output);
   // A camera at the origin looking down +z; an upright cylinder 2 units ahead.
-  CylinderRoi roi;
+  Roi roi;
   roi.base_centre = Eigen::Vector3d(0, 0.2, 2);
   roi.axis = Eigen::Vector3d(0, -1, 0);
   roi.radius = 0.2;

@@ -67,7 +67,7 @@ const HeldOut& heldOut() {
     // A clean pass gives the poses the box is pasted with, and the surface it stands on.
     DiminishPipeline clean(h.model, h.camera, DiminishOptions{}, RenderSettings{});
     cv::Mat out;
-    std::optional<CylinderRoi> base;
+    std::optional<Roi> base;
     for (size_t i = 0; i < h.clean.size(); ++i) {
       const DiminishFrameResult r = clean.process(frameOf(h.clean[i], i), out);
       h.clean_poses.push_back(r.pose);
@@ -190,7 +190,7 @@ namespace {
 // (something moved around the object since the capture); each frame's state.
 std::vector<DiminishState> statesAroundAChange(const HeldOut& h, const DiminishOptions& options) {
   DiminishPipeline pipeline(h.model, h.camera, options, RenderSettings{});
-  const CylinderRoi roi = eval::boundingCylinder(h.box, 0.15);
+  const Roi roi = eval::boundingCylinder(h.box, 0.15);
   pipeline.setRois({roi});
   const CameraIntrinsics view = h.camera.withoutDistortion();
   cv::Mat out;
@@ -262,7 +262,7 @@ TEST_F(DiminishLoop, RefusesBadInput) {
   DiminishPipeline pipeline(h.model, h.camera, DiminishOptions{}, RenderSettings{});
   cv::Mat out, small(100, 100, CV_8U, cv::Scalar(0));
   EXPECT_THROW(pipeline.process(frameOf(small, 0), out), std::invalid_argument);
-  CylinderRoi bad;
+  Roi bad;
   bad.radius = -1;
   EXPECT_THROW(pipeline.setRois({bad}), std::invalid_argument);
   EXPECT_THROW(DiminishPipeline(std::make_shared<const TexturedModel>(), h.camera, DiminishOptions{}, RenderSettings{}),

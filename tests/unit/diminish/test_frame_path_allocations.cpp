@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 
 #include "algo/diminish/diminish_pipeline.h"
+#include "algo/diminish/roi.h"
 #include "config/option_mapping.h"
 #include "config/settings.h"
 #include "tests/unit/diminish/test_tracking_data.h"
@@ -73,14 +74,17 @@ TEST(FramePath, AllocationsOverAHundredTrackedFramesStayWithinTheirBound) {
   // buffers reach their sizes, the photometric worker and the texture cache settle). The
   // relocalization runs on a worker (background_relocalization) and is waited for, as a camera's
   // next frame would be, rather than racing through the frames while it runs.
-  std::optional<CylinderRoi> roi;
+  // An image region beside it (an ellipse drawn on the picture) takes the region's raster path too.
+  std::optional<Roi> roi, region;
   while (fed < 4 * frames.size() && !roi) {
     const DiminishFrameResult r = feed();
     pipeline.waitRelocalization();
     if (r.pose) roi = pipeline.placeRoi({192, 150}, 35, 90);
+    if (r.pose) region = pipeline.placeRegion(ellipseOutline({110, 120}, {30, 24}, 20));
   }
   ASSERT_TRUE(roi) << "no pose, so no ROI, in the warm-up";
-  pipeline.setRois({*roi});
+  ASSERT_TRUE(region) << "no image region in the warm-up";
+  pipeline.setRois({*roi, *region});
   for (size_t i = 0; i < 2 * frames.size(); ++i) feed();
 
   constexpr size_t kMeasured = 100;

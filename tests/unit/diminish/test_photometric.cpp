@@ -96,8 +96,8 @@ cv::Mat liveFrom(const Ibr& plain, Gain gain) {
 CameraIntrinsics vgaView() { return CameraIntrinsics::pinhole(640, 480, 550, 550, 319.5, 239.5); }
 WorldToCamera gridPose() { return synthetic::capPose(2.4, 20, 30); }
 
-CylinderRoi objectOnTheGrid() {
-  CylinderRoi roi;
+Roi objectOnTheGrid() {
+  Roi roi;
   roi.base_centre = {0.1, -0.1, 0};
   roi.radius = 0.25;
   roi.height = 0.3;

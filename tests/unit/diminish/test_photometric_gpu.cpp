@@ -54,7 +54,7 @@ TEST_F(PhotometricGpuTest, RatiosDrawnByTheRendererConvergeToTheLiveGain) {
   renderer.render(pose, view, frame);
   ASSERT_EQ(frame.colour.size(), cv::Size(640, 480));
 
-  CylinderRoi object;
+  Roi object;
   object.base_centre = {0.1, 0.1, -0.15};
   object.radius = 0.2;
   object.height = 0.4;

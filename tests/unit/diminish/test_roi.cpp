@@ -1,5 +1,6 @@
 // Section 4.2: the scene's up axis, ROI cylinders placed by a click, their projected mask, the
-// blurred alpha map, the composite, and the stale-model residual around the ROI.
+// blurred alpha map, the composite, and the stale-model residual around the ROI. Image regions
+// (polygons and ellipses drawn on the picture): back-projected, kept on the scene, rasterized.
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -298,7 +299,7 @@ TEST(RoiPlacement, NoDepthNoRoi) {
 }
 
 TEST(RoiAdjust, MovesGrowsTiltsAndClamps) {
-  CylinderRoi roi;
+  Roi roi;
   roi.base_centre = {1, 2, 3};
   roi.radius = 0.3;
   roi.height = 1.0;
@@ -307,7 +308,7 @@ TEST(RoiAdjust, MovesGrowsTiltsAndClamps) {
   a.radius_delta = 0.05;
   a.height_delta = -0.25;
   a.tilt = {M_PI / 2, 0, 0};  // a quarter turn about x takes +z to -y
-  const CylinderRoi moved = adjustRoi(roi, a);
+  const Roi moved = adjustRoi(roi, a);
   EXPECT_TRUE((moved.base_centre - Eigen::Vector3d(1.1, 2, 2.8)).norm() < 1e-12);
   EXPECT_TRUE((moved.axis - Eigen::Vector3d(0, -1, 0)).norm() < 1e-12);
   EXPECT_DOUBLE_EQ(moved.radius, 0.35);
@@ -316,7 +317,7 @@ TEST(RoiAdjust, MovesGrowsTiltsAndClamps) {
   RoiAdjustment shrink;
   shrink.radius_delta = -5;
   shrink.height_delta = -5;
-  const CylinderRoi tiny = adjustRoi(roi, shrink);
+  const Roi tiny = adjustRoi(roi, shrink);
   EXPECT_GT(tiny.radius, 0);
   EXPECT_GT(tiny.height, 0);
   EXPECT_TRUE(roiValidationError(tiny).empty());
@@ -324,11 +325,11 @@ TEST(RoiAdjust, MovesGrowsTiltsAndClamps) {
 }
 
 TEST(RoiAdjust, ValidationNamesTheProblem) {
-  CylinderRoi roi;
+  Roi roi;
   roi.radius = 0.3;
   roi.height = 1.0;
   EXPECT_EQ(roiValidationError(roi), "");
-  CylinderRoi bad = roi;
+  Roi bad = roi;
   bad.axis = {0, 0, 2};
   EXPECT_NE(roiValidationError(bad).find("unit"), std::string::npos);
   bad = roi;
@@ -352,12 +353,12 @@ TEST(RoiBounds, RefusesRoisFarBeyondTheModel) {
   const RoiBounds bounds = roiBoundsOf(model);
   EXPECT_NEAR(bounds.extent, std::sqrt(1.0 + 1.0 + 1.5 * 1.5), 1e-6);
   EXPECT_NEAR(bounds.centre.z(), 0.75, 1e-6);
-  CylinderRoi roi;
+  Roi roi;
   roi.base_centre = {0.5, 0.5, 1};
   roi.radius = 0.1;
   roi.height = 0.2;
   EXPECT_EQ(roiBoundsError(roi, bounds), "");
-  CylinderRoi bad = roi;
+  Roi bad = roi;
   bad.radius = 1e297;
   EXPECT_NE(roiBoundsError(bad, bounds).find("the radius 1e+297 is far larger than the model"), std::string::npos)
       << roiBoundsError(bad, bounds);
@@ -382,8 +383,8 @@ TEST(RoiBounds, RefusesRoisFarBeyondTheModel) {
 
 namespace {
 
-CylinderRoi standingCylinder() {
-  CylinderRoi roi;
+Roi standingCylinder() {
+  Roi roi;
   roi.base_centre = {0, 0, 0};
   roi.axis = {0, 0, 1};
   roi.radius = 0.3;
@@ -392,7 +393,7 @@ CylinderRoi standingCylinder() {
 }
 
 // Exact silhouette: pixels whose ray from the camera centre meets the solid cylinder at t > 0.
-cv::Mat rayCastSilhouette(const CylinderRoi& roi, const WorldToCamera& pose, const CameraIntrinsics& view) {
+cv::Mat rayCastSilhouette(const Roi& roi, const WorldToCamera& pose, const CameraIntrinsics& view) {
   cv::Mat out(view.height, view.width, CV_8U, cv::Scalar(0));
   const CameraToWorld c2w = pose.inverse();
   const Eigen::Vector3d o = c2w.cameraCentre() - roi.base_centre;
@@ -460,7 +461,7 @@ MaskAgreement compareMasks(const cv::Mat& mask, const cv::Mat& reference) {
 
 TEST(RoiRaster, MaskCoversTheDenselySampledSurfaceAndNothingFarOff) {
   const CameraIntrinsics view = vgaView();
-  const CylinderRoi roi = standingCylinder();
+  const Roi roi = standingCylinder();
   const WorldToCamera pose = synthetic::lookAt({1.5, -2.0, 1.2}, {0, 0, 0.4}, Eigen::Vector3d::UnitZ());
   cv::Mat mask;
   cv::Rect filled;
@@ -504,7 +505,7 @@ TEST(RoiRaster, MaskCoversTheDenselySampledSurfaceAndNothingFarOff) {
 
 TEST(RoiRaster, PartlyBehindTheCameraIsClippedNotMirrored) {
   const CameraIntrinsics view = vgaView();
-  const CylinderRoi roi = standingCylinder();
+  const Roi roi = standingCylinder();
   // Beside the cylinder, 5 cm from its side, looking past it; and above its top looking forward and
   // down: in both a fifth to a sixth of the cylinder is behind the camera.
   for (const WorldToCamera& pose : {synthetic::lookAt({0.35, -0.05, 0.5}, {-0.3, 1, 0.4}, Eigen::Vector3d::UnitZ()),
@@ -527,7 +528,7 @@ TEST(RoiRaster, PartlyBehindTheCameraIsClippedNotMirrored) {
 
 TEST(RoiRaster, CameraInsideFillsTheImageAndOutOfViewDrawsNothing) {
   const CameraIntrinsics view = vgaView();
-  const CylinderRoi roi = standingCylinder();
+  const Roi roi = standingCylinder();
   cv::Mat mask;
   ASSERT_TRUE(rasterizeRoi(roi, synthetic::lookAt({0.05, 0, 0.4}, {1, 1, 0.5}, Eigen::Vector3d::UnitZ()), view, mask));
   EXPECT_EQ(cv::countNonZero(mask), 640 * 480);
@@ -555,13 +556,13 @@ TEST(RoiRaster, CameraInsideFillsTheImageAndOutOfViewDrawsNothing) {
 }
 
 TEST(RoiRaster, RejectsBadInput) {
-  const CylinderRoi roi = standingCylinder();
+  const Roi roi = standingCylinder();
   const WorldToCamera pose = synthetic::lookAt({1.5, -2.0, 1.2}, {0, 0, 0.4}, Eigen::Vector3d::UnitZ());
   cv::Mat mask;
   CameraIntrinsics distorted = vgaView();
   distorted.distortion[0] = -0.1;
   EXPECT_THROW(rasterizeRoi(roi, pose, distorted, mask), std::invalid_argument);
-  CylinderRoi bad = roi;
+  Roi bad = roi;
   bad.radius = -1;
   EXPECT_THROW(rasterizeRoi(bad, pose, vgaView(), mask), std::invalid_argument);
   cv::Mat wrong(100, 100, CV_8U);
@@ -601,6 +602,158 @@ cv::Mat withAlpha(const cv::Mat& bgr, uint8_t alpha = 255) {
 WorldToCamera compositorPose() { return synthetic::lookAt({1.5, -2.0, 1.2}, {0, 0, 0.4}, Eigen::Vector3d::UnitZ()); }
 
 }  // namespace
+
+namespace {
+
+// A still camera's view of its model: the plane z = 2 ahead of a 320 x 240 pinhole at the identity.
+const CameraIntrinsics kRegionView = CameraIntrinsics::pinhole(320, 240, 300, 300, 159.5, 119.5);
+cv::Mat planeDepth(float z = 2) { return cv::Mat(kRegionView.height, kRegionView.width, CV_32F, cv::Scalar(z)); }
+
+// The reference: the pixels whose centres are inside `polygon` (cv::fillPoly at 8 bits of sub-pixel).
+cv::Mat referenceFill(const std::vector<cv::Point2f>& polygon, cv::Point2f shift = {}) {
+  cv::Mat mask = cv::Mat::zeros(kRegionView.height, kRegionView.width, CV_8U);
+  std::vector<cv::Point> fixed;
+  for (const cv::Point2f& p : polygon) fixed.emplace_back(cvRound((p.x + shift.x) * 256), cvRound((p.y + shift.y) * 256));
+  cv::fillPoly(mask, std::vector<std::vector<cv::Point>>{fixed}, cv::Scalar(255), cv::LINE_8, 8);
+  return mask;
+}
+
+// Every pixel of `inner` is in `outer`, and `outer` is within `grow` pixels of `inner`.
+void expectCoversWithin(const cv::Mat& outer, const cv::Mat& inner, int grow) {
+  cv::Mat missed, grown, beyond;
+  cv::subtract(inner, outer, missed);
+  EXPECT_EQ(cv::countNonZero(missed), 0) << "pixels of the region left out";
+  cv::dilate(inner, grown, cv::getStructuringElement(cv::MORPH_RECT, {2 * grow + 1, 2 * grow + 1}));
+  cv::subtract(outer, grown, beyond);
+  EXPECT_EQ(cv::countNonZero(beyond), 0) << "pixels more than " << grow << " px outside the region";
+}
+
+}  // namespace
+
+TEST(RegionRoi, AConcavePolygonIsDrawnWhereItWasPlacedNotItsHull) {
+  // An L: its notch (top right) must stay empty.
+  const std::vector<cv::Point2f> l_shape = {{60, 40}, {140, 40}, {140, 120}, {220, 120}, {220, 200}, {60, 200}};
+  const auto roi = placeRegionRoi(l_shape, planeDepth(), kRegionView, WorldToCamera{});
+  ASSERT_TRUE(roi);
+  ASSERT_TRUE(roi->isRegion());
+  ASSERT_EQ(roi->outline.size(), l_shape.size());
+  for (const Eigen::Vector3d& p : roi->outline) EXPECT_NEAR(p.z(), 2, 1e-9);  // on the surface
+  EXPECT_EQ(roiValidationError(*roi), "");
+  cv::Mat mask;
+  ASSERT_TRUE(rasterizeRoi(*roi, WorldToCamera{}, kRegionView, mask));
+  expectCoversWithin(mask, referenceFill(l_shape), 1);
+  EXPECT_EQ(mask.at<uint8_t>(60, 200), 0) << "the notch was filled";
+  EXPECT_EQ(mask.at<uint8_t>(160, 100), 255);
+}
+
+TEST(RegionRoi, StaysOnTheSceneWhenTheCameraMoves) {
+  const std::vector<cv::Point2f> box = {{100, 80}, {180, 80}, {180, 160}, {100, 160}};
+  const auto roi = placeRegionRoi(box, planeDepth(), kRegionView, WorldToCamera{});
+  ASSERT_TRUE(roi);
+  // The camera slides 0.04 along x: the plane at depth 2 moves 300 * 0.04 / 2 = 6 px to the left.
+  const WorldToCamera slid = WorldToCamera::fromRt(Eigen::Matrix3d::Identity(), Eigen::Vector3d(-0.04, 0, 0));
+  cv::Mat mask;
+  ASSERT_TRUE(rasterizeRoi(*roi, slid, kRegionView, mask));
+  expectCoversWithin(mask, referenceFill(box, {-6, 0}), 1);
+  // Turned away (the plane behind the camera): nothing is drawn, nothing is mirrored.
+  const WorldToCamera away = WorldToCamera::fromRt(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY()).toRotationMatrix(),
+                                                   Eigen::Vector3d::Zero());
+  cv::Mat none;
+  EXPECT_FALSE(rasterizeRoi(*roi, away, kRegionView, none));
+  EXPECT_EQ(cv::countNonZero(none), 0);
+  // Half out of the picture: the part inside is drawn, up to the border.
+  const WorldToCamera aside = WorldToCamera::fromRt(Eigen::Matrix3d::Identity(), Eigen::Vector3d(1.2, 0, 0));  // 180 px right
+  cv::Mat half;
+  cv::Rect filled;
+  ASSERT_TRUE(rasterizeRoi(*roi, aside, kRegionView, half, filled));
+  expectCoversWithin(half, referenceFill(box, {180, 0}), 1);
+  EXPECT_EQ(half.at<uint8_t>(120, kRegionView.width - 1), 255);
+  EXPECT_EQ(filled.br().x, kRegionView.width);
+}
+
+TEST(RegionRoi, CornersWithoutDepthTakeTheOthersMedianAndOutsideThePictureTheBorder) {
+  cv::Mat depth = planeDepth(2);
+  depth(cv::Rect(150, 0, 170, 60)).setTo(0);  // no surface at the top right
+  const std::vector<cv::Point2f> corners = {{100, 100}, {200, 30}, {400, 100}, {200, 180}};  // one beyond the right edge
+  const auto roi = placeRegionRoi(corners, depth, kRegionView, WorldToCamera{});
+  ASSERT_TRUE(roi);
+  for (const Eigen::Vector3d& p : roi->outline) EXPECT_NEAR(p.z(), 2, 1e-9);
+  const Eigen::Vector2d right = kRegionView.project(roi->outline[2]);
+  EXPECT_NEAR(right.x(), kRegionView.width - 1, 1e-3) << "the corner beyond the picture is moved onto its border";
+  EXPECT_NEAR(right.y(), 100, 1e-3);
+  // No depth anywhere: no region.
+  EXPECT_FALSE(placeRegionRoi(corners, cv::Mat::zeros(kRegionView.height, kRegionView.width, CV_32F), kRegionView, WorldToCamera{}));
+}
+
+TEST(RegionRoi, BadOutlinesAreRefusedWithAReason) {
+  const cv::Mat depth = planeDepth();
+  const auto refused = [&](const std::vector<cv::Point2f>& outline, const std::string& words) {
+    try {
+      placeRegionRoi(outline, depth, kRegionView, WorldToCamera{});
+      ADD_FAILURE() << "accepted an outline that should be refused (" << words << ")";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+    }
+  };
+  refused({{10, 10}, {50, 50}}, "3 to 256 points");
+  refused(std::vector<cv::Point2f>(300, {10, 10}), "3 to 256 points");
+  refused({{10, 10}, {50, 50}, {90, 90}}, "no area");          // a line
+  refused({{-50, -50}, {-10, -50}, {-30, -10}}, "no area");    // wholly outside the picture
+  refused({{10, 10}, {50, NAN}, {90, 20}}, "finite");
+  EXPECT_THROW(ellipseOutline({100, 100}, {0, 20}, 0), std::invalid_argument);
+  EXPECT_THROW(ellipseOutline({100, 100}, {20, 20}, 0, 4), std::invalid_argument);
+
+  Roi region;
+  region.outline = {Eigen::Vector3d(1, 1, 2), Eigen::Vector3d(1, 1, 2), Eigen::Vector3d(1, 1, 2)};
+  EXPECT_NE(roiValidationError(region).find("all the same"), std::string::npos);
+  region.outline[1].x() = INFINITY;
+  EXPECT_NE(roiValidationError(region).find("not finite"), std::string::npos);
+  cv::Mat mask;
+  EXPECT_THROW(rasterizeRoi(region, WorldToCamera{}, kRegionView, mask), std::invalid_argument);
+}
+
+TEST(RegionRoi, AnEllipseIsCircumscribedByItsPolygon) {
+  const cv::Point2f centre(160, 120);
+  const cv::Size2f radii(70, 40);
+  const std::vector<cv::Point2f> outline = ellipseOutline(centre, radii, 30);
+  ASSERT_EQ(outline.size(), 48u);
+  // Every point of the true ellipse lies inside the polygon, and none of the polygon far beyond it.
+  const double angle = 30 * M_PI / 180;
+  for (int i = 0; i < 720; ++i) {
+    const double t = 2 * M_PI * i / 720, x = radii.width * std::cos(t), y = radii.height * std::sin(t);
+    const cv::Point2f p(float(centre.x + std::cos(angle) * x - std::sin(angle) * y), float(centre.y + std::sin(angle) * x + std::cos(angle) * y));
+    EXPECT_GE(cv::pointPolygonTest(outline, p, true), -1e-3) << "t = " << t;
+  }
+  for (const cv::Point2f& v : outline) {
+    const double x = std::cos(angle) * (v.x - centre.x) + std::sin(angle) * (v.y - centre.y);
+    const double y = -std::sin(angle) * (v.x - centre.x) + std::cos(angle) * (v.y - centre.y);
+    EXPECT_LT(std::hypot(x / radii.width, y / radii.height), 1.01);
+  }
+}
+
+TEST(RegionRoi, OnlyMovesAndStaysWithinTheModelsBounds) {
+  const auto roi = placeRegionRoi(ellipseOutline({160, 120}, {40, 30}, 0), planeDepth(), kRegionView, WorldToCamera{});
+  ASSERT_TRUE(roi);
+  RoiAdjustment move;
+  move.move = {0.1, -0.2, 0.3};
+  EXPECT_EQ(regionAdjustmentError(move), "");
+  const Roi moved = adjustRoi(*roi, move);
+  for (size_t i = 0; i < roi->outline.size(); ++i) EXPECT_TRUE((moved.outline[i] - roi->outline[i] - move.move).norm() < 1e-12);
+  RoiAdjustment grow;
+  grow.radius_delta = 0.1;
+  EXPECT_NE(regionAdjustmentError(grow), "");
+  RoiAdjustment tilt;
+  tilt.tilt = {0, 0.1, 0};
+  EXPECT_NE(regionAdjustmentError(tilt), "");
+
+  RoiBounds bounds;
+  bounds.centre = {0, 0, 2};
+  bounds.extent = 1;
+  EXPECT_EQ(roiBoundsError(*roi, bounds), "");
+  Roi far = *roi;
+  far.outline[3].x() = 1e6;
+  EXPECT_NE(roiBoundsError(far, bounds).find("outline point"), std::string::npos) << roiBoundsError(far, bounds);
+}
 
 TEST(RoiCompositorTest, AlphaIsOneOverTheMaskAndZeroBeyondTheBlur) {
   const CameraIntrinsics view = vgaView();
@@ -651,7 +804,7 @@ TEST(RoiCompositorTest, AlphaStaysOneWhereTheRoiMeetsTheImageEdge) {
 TEST(RoiCompositorTest, UnionOfRoisAndEmptyWhenOutOfView) {
   const CameraIntrinsics view = vgaView();
   RoiCompositor compositor;
-  CylinderRoi second = standingCylinder();
+  Roi second = standingCylinder();
   second.base_centre = {-0.9, 0.6, 0};
   compositor.buildMask({standingCylinder(), second}, compositorPose(), view);
   cv::Mat both, one, other;

@@ -1,7 +1,8 @@
 // Diminishing with the models of cameras that do not move (issue 20). A still camera's: captured on
 // the ViSP cube's still part (frames 0-11), a textured patch pasted into the held-out still frames
 // 12-16 and removed, with the camera as it was and knocked a few pixels aside; under a lighting
-// change, the colour ratios. A camera that only turns: a 60-degree pan of the synthetic
+// change, the colour ratios; with the ROI drawn as an ellipse on the picture, also when the camera
+// is knocked after it was drawn. A camera that only turns: a 60-degree pan of the synthetic
 // generator's scene captured as a rotation-only model, a patch removed from views between its
 // keyframes.
 #include <optional>
@@ -12,6 +13,7 @@
 #include "algo/capture/capture_session.h"
 #include "algo/capture/still_camera.h"
 #include "algo/diminish/diminish_pipeline.h"
+#include "algo/diminish/roi.h"
 #include "algo/eval/dr_metrics.h"
 #include "algo/eval/occluder.h"
 #include "tests/unit/diminish/test_tracking_data.h"
@@ -53,9 +55,17 @@ class StillCameraDiminish : public ::testing::Test {
     undistort_.emplace(video_.intrinsics);
   }
 
-  // Frames 12-16 moved by `shift` pixels (a knocked camera), each lit with `gain` (1: unchanged),
-  // a patch pasted and removed.
-  Scores run(cv::Point2d shift, double gain) {
+  struct Held {
+    cv::Point2d shift;           // frames moved by this many pixels: a knocked camera
+    double gain = 1;             // each lit with it (1: unchanged)
+    bool ellipse = false;        // the ROI drawn as an ellipse around the patch, not a cylinder at its foot
+    bool knock_after_roi = false;  // the first frame (the ROI's) as mounted, the rest knocked, the patch with the scene
+  };
+
+  // Frames 12-16 as `held` says, a patch pasted and removed.
+  Scores run(const Held& held) {
+    const cv::Point2d shift = held.shift;
+    const double gain = held.gain;
     DiminishPipeline pipeline(model_, video_.intrinsics, DiminishOptions{}, RenderSettings{});
     const cv::Mat texture = eval::makeOccluderTexture(64, 5);
     cv::Mat patch;
@@ -64,13 +74,17 @@ class StillCameraDiminish : public ::testing::Test {
     eval::RestorationScorer out_score, telea_score;
     cv::Mat out;
     for (int i = kCaptureEnd; i < kHeldEnd; ++i) {
+      const bool knocked = !held.knock_after_roi || i > kCaptureEnd;
+      const cv::Point2d moved = knocked ? shift : cv::Point2d();
       cv::Mat clean;
-      cv::warpAffine(video_.frames[size_t(i)], clean, cv::Matx23d(1, 0, shift.x, 0, 1, shift.y),
+      cv::warpAffine(video_.frames[size_t(i)], clean, cv::Matx23d(1, 0, moved.x, 0, 1, moved.y),
                      video_.frames[size_t(i)].size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
       clean.convertTo(clean, -1, gain);
+      // The patch stays where it was in the picture, unless it is in the scene and the camera was knocked later.
+      const cv::Rect at = held.knock_after_roi ? kPatch + cv::Point(cvRound(moved.x), cvRound(moved.y)) : kPatch;
       cv::Mat occluded = clean.clone(), raw_mask = cv::Mat::zeros(clean.size(), CV_8U);
-      patch.copyTo(occluded(kPatch));
-      raw_mask(kPatch).setTo(255);
+      patch.copyTo(occluded(at));
+      raw_mask(at).setTo(255);
       ImageFrame f;
       f.image = occluded;
       f.sequence = uint64_t(i);
@@ -79,9 +93,14 @@ class StillCameraDiminish : public ::testing::Test {
       if (!r.pose) ++s.lost;
       if (r.diminished) ++s.diminished_frames;
       if (pipeline.rois().empty() && r.pose) {
-        // The ROI as an installer places it: a click at the patch's foot on the preview.
+        // The ROI as an installer places it: a click at the patch's foot on the preview, or an
+        // ellipse drawn around it (the one through the patch's corners, a few pixels wider).
         const cv::Point2f foot(kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height + 4.0f);
-        const std::optional<CylinderRoi> roi = pipeline.placeRoi(foot, kPatch.width / 2.0 + 8, kPatch.height + 14);
+        const cv::Point2f centre(kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height / 2.0f);
+        const cv::Size2f radii(float(kPatch.width / std::sqrt(2.0) + 4), float(kPatch.height / std::sqrt(2.0) + 4));
+        const std::optional<Roi> roi = held.ellipse ? pipeline.placeRegion(ellipseOutline(centre, radii, 0))
+                                                    : pipeline.placeRoi(foot, kPatch.width / 2.0 + 8, kPatch.height + 14);
+        if (held.ellipse) EXPECT_TRUE(roi && roi->isRegion());
         if (roi) pipeline.setRois({*roi});
         continue;  // this frame was drawn before the ROI existed
       }
@@ -93,13 +112,18 @@ class StillCameraDiminish : public ::testing::Test {
       undistort_->undistort(occluded, occluded_view);
       cv::cvtColor(occluded_view, occluded_bgr, cv::COLOR_GRAY2BGR);
       eval::inpaintBaseline(occluded_bgr, mask, eval::InpaintMethod::Telea, telea);
+      // What the ROI covers: all of the patch (a region that stayed in the picture would miss the knocked one).
+      cv::Mat missed;
+      cv::subtract(mask, pipeline.mask(), missed);
+      EXPECT_EQ(cv::countNonZero(missed), 0) << "frame " << i << ": the ROI misses part of the patch";
       out_score.add(out, truth_bgr, mask);
       telea_score.add(telea, truth_bgr, mask);
     }
     s.diminished = out_score.result();
     s.telea = telea_score.result();
-    std::printf("still camera, shift (%.0f, %.0f) px, gain %.2f: diminished %.2f dB, Telea %.2f dB, lost %zu, diminished %zu\n",
-                shift.x, shift.y, gain, s.diminished.psnr_mask, s.telea.psnr_mask, s.lost, s.diminished_frames);
+    std::printf("still camera, %s, shift (%.0f, %.0f) px%s, gain %.2f: diminished %.2f dB, Telea %.2f dB, lost %zu, diminished %zu\n",
+                held.ellipse ? "ellipse" : "cylinder", shift.x, shift.y, held.knock_after_roi ? " after the ROI" : "", gain,
+                s.diminished.psnr_mask, s.telea.psnr_mask, s.lost, s.diminished_frames);
     return s;
   }
 
@@ -111,22 +135,37 @@ class StillCameraDiminish : public ::testing::Test {
 }  // namespace
 
 TEST_F(StillCameraDiminish, RemovesAPatchFarBetterThanInpainting) {
-  const Scores s = run({0, 0}, 1.0);
+  const Scores s = run({});
   EXPECT_EQ(s.lost, 0u);
   EXPECT_EQ(s.diminished_frames, size_t(kHeldEnd - kCaptureEnd - 1));  // all but the frame the ROI was placed on
   EXPECT_GT(s.diminished.psnr_mask, s.telea.psnr_mask + 6);
 }
 
 TEST_F(StillCameraDiminish, AKnockedCameraIsFollowedAsThePlanesHomography) {
-  const Scores s = run({4, 3}, 1.0);
+  const Scores s = run({.shift = {4, 3}});
   EXPECT_EQ(s.lost, 0u);
   EXPECT_GT(s.diminished.psnr_mask, s.telea.psnr_mask + 6);
 }
 
 TEST_F(StillCameraDiminish, TheColourRatiosFollowALightingChange) {
-  const Scores lit = run({0, 0}, 0.8);
+  const Scores lit = run({.gain = 0.8});
   EXPECT_EQ(lit.lost, 0u);
   EXPECT_GT(lit.diminished.psnr_mask, lit.telea.psnr_mask + 6);
+}
+
+TEST_F(StillCameraDiminish, AnEllipseDrawnOnThePictureRemovesThePatch) {
+  const Scores s = run({.ellipse = true});
+  EXPECT_EQ(s.lost, 0u);
+  EXPECT_EQ(s.diminished_frames, size_t(kHeldEnd - kCaptureEnd - 1));
+  EXPECT_GT(s.diminished.psnr_mask, s.telea.psnr_mask + 6);
+}
+
+// The region is kept on the scene, not in the picture: knocked 10 pixels after it was drawn, it
+// still covers the patch (the check in run) and the patch is still removed.
+TEST_F(StillCameraDiminish, AnEllipseStaysOnTheSceneWhenTheCameraIsKnockedAfterwards) {
+  const Scores s = run({.shift = {8, 6}, .ellipse = true, .knock_after_roi = true});
+  EXPECT_EQ(s.lost, 0u);
+  EXPECT_GT(s.diminished.psnr_mask, s.telea.psnr_mask + 6);
 }
 
 namespace {
@@ -188,7 +227,7 @@ TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
     ASSERT_TRUE(pipeline.process(f, out).pose) << "the first view was not relocalized";
     const Eigen::Vector2d centre = camera.project(first_view * anchor);
     const cv::Point2f foot(float(centre.x()), float(centre.y() + patch_size.height / 2.0 + 4));
-    const std::optional<CylinderRoi> roi = pipeline.placeRoi(foot, patch_size.width / 2.0 + 10, patch_size.height + 16);
+    const std::optional<Roi> roi = pipeline.placeRoi(foot, patch_size.width / 2.0 + 10, patch_size.height + 16);
     ASSERT_TRUE(roi);
     pipeline.setRois({*roi});
   }

@@ -248,7 +248,7 @@ TEST(Occluder, BoundingCylinderHoldsTheBox) {
   box.up = Eigen::Vector3d(0, 1, 1).normalized();
   box.forward = Eigen::Vector3d(1, 0, 0);
   for (double margin : {0.0, 0.1}) {
-    const CylinderRoi roi = boundingCylinder(box, margin);
+    const Roi roi = boundingCylinder(box, margin);
     EXPECT_EQ(roi.base_centre, box.base_centre);
     EXPECT_EQ(roi.axis, box.up);
     double widest = 0;

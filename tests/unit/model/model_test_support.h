@@ -173,7 +173,7 @@ inline TexturedModel writeSampleModel(const std::string& path, int keyframe_coun
   store.writeColourRatios(model.colour_ratios);
   model.scene_up = Eigen::Vector3d(0, -1, 0);
   store.writeSceneUp(model.scene_up);
-  CylinderRoi roi;
+  Roi roi;
   roi.base_centre = {0.1, 0.2, 0.0};
   roi.axis = {0, -1, 0};
   roi.radius = 0.15;

@@ -106,7 +106,7 @@ TEST(ModelMigration, CheckedInFormat1FileOpensMigratedWithAllItsData) {
   ModelStore store = ModelStore::open(path);
   EXPECT_EQ(store.openedFormatVersion(), kCurrentFormatVersion);
   store.writeSceneUp(Eigen::Vector3d(0, 0, 1));
-  CylinderRoi roi;
+  Roi roi;
   roi.radius = 0.2;
   roi.height = 0.3;
   store.writeRois({roi});

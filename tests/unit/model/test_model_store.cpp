@@ -209,7 +209,7 @@ TEST(ModelStore, WritersValidateTheirInput) {
   store.writeMetadata(still);
   EXPECT_EQ(store.readMetadata().camera_motion, "still");
   EXPECT_THROW(store.writeSceneUp(Eigen::Vector3d::Zero()), ModelError);
-  CylinderRoi roi;
+  Roi roi;
   roi.radius = 0;
   roi.height = 1;
   EXPECT_THROW(store.writeRois({roi}), ModelError);
@@ -236,7 +236,7 @@ TEST(ModelStore, SceneUpAndRoiAxesAreStoredAsUnitVectors) {
   EXPECT_FALSE(store.readSceneUp());
   store.writeSceneUp(Eigen::Vector3d(0, 0, 4));
   EXPECT_EQ(*store.readSceneUp(), Eigen::Vector3d(0, 0, 1));
-  CylinderRoi roi;
+  Roi roi;
   roi.axis = {3, 0, 4};
   roi.radius = 1;
   roi.height = 2;
@@ -244,6 +244,42 @@ TEST(ModelStore, SceneUpAndRoiAxesAreStoredAsUnitVectors) {
   EXPECT_NEAR((store.readRois().at(0).axis - Eigen::Vector3d(0.6, 0, 0.8)).norm(), 0, 1e-15);
   store.writeSceneUp(std::nullopt);
   EXPECT_FALSE(ModelStore::open(store.path()).readSceneUp());
+}
+
+// Format 6: an image region's outline round-trips beside a cylinder, bit for bit; a damaged
+// outline is refused by name, and a region with too few points is not written.
+TEST(ModelStore, ImageRegionRoisRoundTripAndDamagedOutlinesAreRefused) {
+  test::TempDir dir;
+  ModelStore store = ModelStore::create(dir.file("r.dimodel"), {});
+  Roi cylinder;
+  cylinder.base_centre = {0.1, 0.2, 0.3};
+  cylinder.radius = 0.5;
+  cylinder.height = 1;
+  Roi region;
+  region.outline = {Eigen::Vector3d(-0.1, 0.2, 1), Eigen::Vector3d(0.3, 0.2, 1.0000001), Eigen::Vector3d(0.1, -0.25, 0.99),
+                    Eigen::Vector3d(1.0 / 3, 2.0 / 3, 1)};
+  store.writeRois({cylinder, region});
+  const std::vector<Roi> back = ModelStore::open(store.path(), {.read_only = true}).readRois();
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0], cylinder);
+  EXPECT_FALSE(back[0].isRegion());
+  ASSERT_EQ(back[1].outline.size(), region.outline.size());
+  for (size_t i = 0; i < region.outline.size(); ++i)
+    EXPECT_EQ(back[1].outline[i], region.outline[i]) << i << ": " << back[1].outline[i].transpose();
+  EXPECT_EQ(back[1], region);
+
+  Roi two_points;
+  two_points.outline = {Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(1, 0, 1)};
+  EXPECT_THROW(store.writeRois({two_points}), ModelError);
+  EXPECT_EQ(ModelStore::open(store.path(), {.read_only = true}).readRois().size(), 2u) << "a refused write changed the ROIs";
+
+  test::execSql(store.path(), "UPDATE rois SET outline = x'00112233' WHERE id = 1");
+  try {
+    ModelStore::open(store.path(), {.read_only = true}).readRois();
+    ADD_FAILURE() << "a 4-byte outline was read";
+  } catch (const ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("region of interest 1 has an outline blob of 4 bytes"), std::string::npos) << e.what();
+  }
 }
 
 TEST(ModelStore, ReadOnlyStoreRefusesWrites) {
