@@ -21,7 +21,7 @@ enum class Command {
   CaptureStart, CaptureStop, CaptureCancel,
   DiminishOn, DiminishOff,
   ModelSave, ModelLoad, ModelDelete, ModelList, ModelInfo,
-  RoiPlace, RoiSet, RoiAdjust, RoiClear,
+  RoiPlace, RoiRegion, RoiSet, RoiAdjust, RoiClear,
   Snapshot, Calibrate, ButtonPress, ConfigGet, SourceReplay,
 };
 

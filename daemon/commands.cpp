@@ -91,6 +91,7 @@ void Daemon::dispatch(Command command, const json& r, Reply reply, uint64_t clie
       if (radius <= 0 || height <= 0) throw std::invalid_argument("radius_px and height_px must be positive");
       return placeRoi({float(number(r, "x", 0)), float(number(r, "y", 0))}, radius, height, flag(r, "append", false), reply);
     }
+    case Command::RoiRegion: return placeRegion(r, reply);
     case Command::RoiSet: return setRoisFromRequest(r, reply);
     case Command::RoiAdjust: return adjustRoi(r, reply);
     case Command::RoiClear:
@@ -137,7 +138,7 @@ void Daemon::setRoisFromRequest(const json& r, Reply reply) {
   } else {
     throw std::invalid_argument("give base, radius and height (one ROI), 'roi' (one) or 'rois' (a list)");
   }
-  std::vector<CylinderRoi> rois = flag(r, "append", false) ? rois_ : std::vector<CylinderRoi>{};
+  std::vector<Roi> rois = flag(r, "append", false) ? rois_ : std::vector<Roi>{};
   for (json item : list) {
     if (item.is_object() && !item.contains("axis")) {
       if (!model_->scene_up) throw std::invalid_argument("the model has no up axis: give 'axis'");
@@ -151,6 +152,34 @@ void Daemon::setRoisFromRequest(const json& r, Reply reply) {
   reply.ok({{"count", rois_.size()}});
 }
 
+// An image region drawn on the output: a polygon of pixels, or an ellipse made one.
+void Daemon::placeRegion(const json& r, Reply reply) {
+  if (r.contains("polygon") == r.contains("ellipse")) throw std::invalid_argument("give 'polygon' or 'ellipse' (one of them)");
+  std::vector<cv::Point2f> outline;
+  if (r.contains("polygon")) {
+    const json& polygon = r["polygon"];
+    if (!polygon.is_array() || polygon.size() < 3 || polygon.size() > kMaxRoiOutlinePoints)
+      throw std::invalid_argument("'polygon' must be an array of 3 to " + std::to_string(kMaxRoiOutlinePoints) + " points [x, y]");
+    for (const json& point : polygon) {
+      if (!point.is_array() || point.size() != 2 || !point[0].is_number() || !point[1].is_number())
+        throw std::invalid_argument("each point of 'polygon' must be [x, y] (pixels of the output)");
+      outline.emplace_back(point[0].get<float>(), point[1].get<float>());
+    }
+  } else {
+    const json& e = r["ellipse"];
+    const auto pair = [&e](const char* key) {
+      if (!e.is_object() || !e.contains(key) || !e[key].is_array() || e[key].size() != 2 || !e[key][0].is_number() ||
+          !e[key][1].is_number())
+        throw std::invalid_argument(std::string("'ellipse' needs '") + key + "': [x, y] (pixels of the output)");
+      return cv::Point2f(e[key][0].get<float>(), e[key][1].get<float>());
+    };
+    const cv::Point2f centre = pair("centre"), radii = pair("radii");
+    if (e.contains("angle_deg") && !e["angle_deg"].is_number()) throw std::invalid_argument("'angle_deg' must be a number");
+    outline = ellipseOutline(centre, {radii.x, radii.y}, e.value("angle_deg", 0.0));
+  }
+  placeRoi([outline](const DiminishPipeline& pipeline) { return pipeline.placeRegion(outline); }, flag(r, "append", false), reply);
+}
+
 void Daemon::adjustRoi(const json& r, Reply reply) {
   const size_t index = listIndex(r, "index", rois_.size(), "ROI");
   RoiAdjustment adjustment;
@@ -158,7 +187,10 @@ void Daemon::adjustRoi(const json& r, Reply reply) {
   if (r.contains("tilt")) adjustment.tilt = vectorFromJson(r["tilt"], "'tilt'");
   adjustment.radius_delta = number(r, "radius_delta", 0);
   adjustment.height_delta = number(r, "height_delta", 0);
-  std::vector<CylinderRoi> rois = rois_;
+  if (rois_[index].isRegion())
+    if (const std::string why = regionAdjustmentError(adjustment); !why.empty())
+      return reply.error("ROI " + std::to_string(index) + " not changed: " + why);
+  std::vector<Roi> rois = rois_;
   rois[index] = diminish::adjustRoi(rois[index], adjustment);
   if (const std::string why = roiBoundsError(rois[index], roi_bounds_); !why.empty())
     return reply.error("ROI " + std::to_string(index) + " not changed: " + why);
@@ -275,13 +307,17 @@ void Daemon::setDiminish(bool on, Reply reply) {
 }
 
 void Daemon::placeRoi(cv::Point2f pixel, double radius_px, double height_px, bool append, Reply reply) {
+  placeRoi([=](const DiminishPipeline& pipeline) { return pipeline.placeRoi(pixel, radius_px, height_px); }, append, reply);
+}
+
+void Daemon::placeRoi(Engine::RoiPlacement place, bool append, Reply reply) {
   if (!model_) return reply.error("no model");
-  engine_->placeRoi(pixel, radius_px, height_px,
-                    [this, append, reply](std::optional<CylinderRoi> roi, std::string error, std::optional<Eigen::Vector3d>) {
+  engine_->placeRoi(std::move(place),
+                    [this, append, reply](std::optional<Roi> roi, std::string error) {
                       if (!roi) return reply.error(source_ended_ ? error + " (" + kSourceEnded + ")" : error);
                       if (const std::string why = roiBoundsError(*roi, roi_bounds_); !why.empty())
                         return reply.error("the ROI placed there is not usable: " + why);
-                      std::vector<CylinderRoi> rois = append ? rois_ : std::vector<CylinderRoi>{};
+                      std::vector<Roi> rois = append ? rois_ : std::vector<Roi>{};
                       rois.push_back(*roi);
                       setRois(rois);
                       logLine("roi placed");
@@ -354,7 +390,7 @@ void Daemon::saveModel(const std::string& name, Reply reply) {
   });
 }
 
-void Daemon::loadModel(const std::string& name, std::optional<std::vector<CylinderRoi>> rois, Reply reply) {
+void Daemon::loadModel(const std::string& name, std::optional<std::vector<Roi>> rois, Reply reply) {
   if (const std::string why = nameError(name); !why.empty()) return reply.error(why);
   if (mode_ == Mode::Capturing || mode_ == Mode::Building) return reply.error(std::string("busy: ") + toString(mode_));
   const fs::path path = state_dir_.modelPath(name);

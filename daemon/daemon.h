@@ -103,9 +103,11 @@ class Daemon final : public EngineListener {
   void cancelCapture(Reply reply);
   void setDiminish(bool on, Reply reply);
   void placeRoi(cv::Point2f pixel, double radius_px, double height_px, bool append, Reply reply);
+  void placeRoi(Engine::RoiPlacement place, bool append, Reply reply);
+  void placeRegion(const nlohmann::json& request, Reply reply);
   void snapshot(std::string name, Reply reply);
   void saveModel(const std::string& name, Reply reply);
-  void loadModel(const std::string& name, std::optional<std::vector<CylinderRoi>> rois, Reply reply);
+  void loadModel(const std::string& name, std::optional<std::vector<Roi>> rois, Reply reply);
   void deleteModel(const std::string& name, Reply reply);
   void modelInfo(const std::string& name, Reply reply);
   void calibrate(const nlohmann::json& request, Reply reply);
@@ -115,8 +117,8 @@ class Daemon final : public EngineListener {
   void setMode(Mode mode);
   void setDegraded(Condition condition, bool active, const std::string& reason = {});
   void useModel(std::shared_ptr<const TexturedModel> model, const std::string& name);
-  std::vector<CylinderRoi> usableRois(const std::vector<CylinderRoi>& rois, const std::string& from) const;
-  void setRois(std::vector<CylinderRoi> rois);
+  std::vector<Roi> usableRois(const std::vector<Roi>& rois, const std::string& from) const;
+  void setRois(std::vector<Roi> rois);
   void persistState();
   void publishStatus();
   nlohmann::json status() const;
@@ -153,7 +155,7 @@ class Daemon final : public EngineListener {
   std::map<Condition, std::string> degraded_;    // condition -> reason
   std::shared_ptr<const TexturedModel> model_;
   std::string model_name_;                       // empty: none, or built and not saved yet
-  std::vector<CylinderRoi> rois_;
+  std::vector<Roi> rois_;
   RoiBounds roi_bounds_;                         // where the model's ROIs may be (diminish/roi.h)
   std::optional<CaptureReport> capture_;
   std::string capture_phase_;

@@ -30,7 +30,7 @@ struct Engine::RenderState {
   std::shared_ptr<const TexturedModel> model;
   std::unique_ptr<DiminishPipeline> pipeline;  // for `model`, made when first needed
   bool pipeline_failed = false;
-  std::vector<CylinderRoi> rois;
+  std::vector<Roi> rois;
   std::shared_ptr<CaptureSession> session;
   uint64_t session_frames = 0;
   std::shared_ptr<calib::CalibrationSession> calibration;
@@ -369,7 +369,7 @@ void Engine::setModel(std::shared_ptr<const TexturedModel> model) {
   });
 }
 
-void Engine::setRois(std::vector<CylinderRoi> rois) {
+void Engine::setRois(std::vector<Roi> rois) {
   if (preview_) preview_->setRois(rois);
   onRender([rois](RenderState& s) {
     s.rois = rois;
@@ -377,24 +377,21 @@ void Engine::setRois(std::vector<CylinderRoi> rois) {
   });
 }
 
-void Engine::placeRoi(cv::Point2f pixel, double radius_px, double height_px,
-                      std::function<void(std::optional<CylinderRoi>, std::string, std::optional<Eigen::Vector3d>)> done) {
-  onRender([this, pixel, radius_px, height_px, done = std::move(done)](RenderState& s) {
-    std::optional<CylinderRoi> roi;
+void Engine::placeRoi(RoiPlacement place, std::function<void(std::optional<Roi>, std::string error)> done) {
+  onRender([this, place = std::move(place), done = std::move(done)](RenderState& s) {
+    std::optional<Roi> roi;
     std::string error;
-    std::optional<Eigen::Vector3d> up;
     if (!s.pipeline) {
       error = "no pose: turn diminish on and let it track first";
     } else {
-      up = s.pipeline->sceneUp();
       try {
-        roi = s.pipeline->placeRoi(pixel, radius_px, height_px);
+        roi = place(*s.pipeline);
         if (!roi) error = "no pose yet, or no model surface under that pixel";
       } catch (const std::exception& e) {
         error = e.what();
       }
     }
-    loop_.post([done, roi, error, up] { done(roi, error, up); });
+    loop_.post([done, roi, error] { done(roi, error); });
   });
 }
 

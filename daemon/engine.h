@@ -120,10 +120,11 @@ class Engine {
   // A new calibration (from the calibrate command) replaces the camera's.
   void setCamera(const CameraIntrinsics& camera);
   void setModel(std::shared_ptr<const TexturedModel> model);
-  void setRois(std::vector<CylinderRoi> rois);
-  // Places an ROI through the last IBR depth (the pipeline must have tracked).
-  void placeRoi(cv::Point2f pixel, double radius_px, double height_px,
-                std::function<void(std::optional<CylinderRoi>, std::string error, std::optional<Eigen::Vector3d> up)> done);
+  void setRois(std::vector<Roi> rois);
+  // Places an ROI through the last IBR depth (the pipeline must have tracked): `place` runs on the
+  // render thread with the pipeline; `done` gets the ROI, or why there is none.
+  using RoiPlacement = std::function<std::optional<Roi>(const DiminishPipeline&)>;
+  void placeRoi(RoiPlacement place, std::function<void(std::optional<Roi>, std::string error)> done);
   // The last frame in and out (nullopt before the first frame).
   void snapshot(std::function<void(std::optional<Snapshot>)> done);
 

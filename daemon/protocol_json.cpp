@@ -20,16 +20,30 @@ Eigen::Vector3d vectorFromJson(const json& j, const char* what) {
   return v;
 }
 
-json roiToJson(const CylinderRoi& r) {
+json roiToJson(const Roi& r) {
+  if (r.isRegion()) {
+    json outline = json::array();
+    for (const Eigen::Vector3d& p : r.outline) outline.push_back({p.x(), p.y(), p.z()});
+    return {{"outline", std::move(outline)}};
+  }
   return {{"base", {r.base_centre.x(), r.base_centre.y(), r.base_centre.z()}},
           {"axis", {r.axis.x(), r.axis.y(), r.axis.z()}},
           {"radius", r.radius},
           {"height", r.height}};
 }
 
-CylinderRoi roiFromJson(const json& j) {
-  if (!j.is_object()) throw std::invalid_argument("an ROI is an object {base, axis, radius, height}");
-  CylinderRoi r;
+Roi roiFromJson(const json& j) {
+  if (!j.is_object()) throw std::invalid_argument("an ROI is an object {base, axis, radius, height} or {outline}");
+  Roi r;
+  if (j.contains("outline")) {
+    const json& outline = j["outline"];
+    if (!outline.is_array() || outline.size() < 3 || outline.size() > kMaxRoiOutlinePoints)
+      throw std::invalid_argument("an ROI's 'outline' must be an array of 3 to " + std::to_string(kMaxRoiOutlinePoints) +
+                                  " points [x, y, z]");
+    for (const json& point : outline) r.outline.push_back(vectorFromJson(point, "an outline point"));
+    if (const std::string why = roiValidationError(r); !why.empty()) throw std::invalid_argument("bad ROI: " + why);
+    return r;
+  }
   if (!j.contains("base")) throw std::invalid_argument("an ROI needs 'base'");
   r.base_centre = vectorFromJson(j["base"], "'base'");
   r.axis = j.contains("axis") ? vectorFromJson(j["axis"], "'axis'") : Eigen::Vector3d::UnitZ();

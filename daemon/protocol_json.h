@@ -8,10 +8,11 @@
 
 namespace diminish::daemon {
 
-// {"base": [x, y, z], "axis": [x, y, z], "radius": r, "height": h} (model units).
-nlohmann::json roiToJson(const CylinderRoi& roi);
+// A cylinder: {"base": [x, y, z], "axis": [x, y, z], "radius": r, "height": h}; an image
+// region: {"outline": [[x, y, z], ...]} (model units).
+nlohmann::json roiToJson(const Roi& roi);
 // Throws std::invalid_argument naming the field that is missing or of the wrong type.
-CylinderRoi roiFromJson(const nlohmann::json& j);
+Roi roiFromJson(const nlohmann::json& j);
 // Three finite numbers; throws std::invalid_argument naming `what`.
 Eigen::Vector3d vectorFromJson(const nlohmann::json& j, const char* what);
 

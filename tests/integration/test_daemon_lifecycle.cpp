@@ -256,6 +256,42 @@ TEST(DaemonLifecycle, AStillCameraIsCapturedSavedAndDiminished) {
               << with_box << " dB\n";
     EXPECT_GT(restored, 25.0);
     EXPECT_GT(restored, with_box + 10.0);
+
+    // The same box marked as an installer of a fixed camera would: an ellipse drawn around it on
+    // the picture (roi.region, placed through the last frame's depth), then the frames replayed.
+    cv::Mat points;
+    cv::findNonZero(mask, points);
+    const cv::Rect box = cv::boundingRect(points);
+    const json ellipse = {{"centre", {box.x + box.width / 2.0, box.y + box.height / 2.0}},
+                          {"radii", {box.width / std::sqrt(2.0) + 6, box.height / std::sqrt(2.0) + 6}}};
+    const CtlResult region = ctl(socket, "roi region --ellipse " + shellQuote(ellipse.dump()));
+    ASSERT_EQ(region.rc, 0) << context(daemon, region);
+    ASSERT_TRUE(region.data["roi"].contains("outline")) << region.output;
+    EXPECT_EQ(region.data["count"], 1) << region.output;
+    const CtlResult bad = ctl(socket, "roi region --polygon '[[1,2],[3,4]]'");
+    EXPECT_EQ(bad.rc, 1) << bad.output;
+    EXPECT_NE(bad.output.find("3 to 256 points"), std::string::npos) << bad.output;
+    const CtlResult grow = ctl(socket, "roi adjust --radius-delta 0.1");
+    EXPECT_EQ(grow.rc, 1) << grow.output;
+    EXPECT_NE(grow.output.find("can only be moved"), std::string::npos) << grow.output;
+    const int64_t diminished_before = status["diminish"]["frames_diminished"].get<int64_t>();
+    ASSERT_EQ(ctl(socket, "replay 0:5").rc, 0) << daemon.log();
+    ASSERT_TRUE(waitForStatus(socket, [&](const json& s) {
+      return s["source"]["ended"] == true && s["diminish"]["frames_diminished"].get<int64_t>() >= diminished_before + 3;
+    }, std::chrono::seconds(300), &status)) << status.dump() << "\n" << daemon.log();
+    ASSERT_EQ(status["rois"].size(), 1u) << status.dump();
+    EXPECT_TRUE(status["rois"][0].contains("outline")) << status.dump();
+    const CtlResult shot2 = ctl(socket, "snapshot region");
+    ASSERT_EQ(shot2.rc, 0) << context(daemon, shot2);
+    EXPECT_TRUE(shot2.data["diminished"].get<bool>()) << shot2.output;
+    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(12 + shot2.data["source_index"].get<int64_t>()));
+    const cv::Mat output2 = cv::imread(shot2.data["output"].get<std::string>(), cv::IMREAD_UNCHANGED);
+    const cv::Mat untouched2 = cv::imread(occluded + "/untouched/" + name, cv::IMREAD_GRAYSCALE);
+    const cv::Mat mask2 = cv::imread(occluded + "/mask/" + name, cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(output2.empty() || untouched2.empty() || mask2.empty()) << name;
+    const double restored2 = maskedPsnr(output2, untouched2, mask2);
+    std::cout << "still camera, ellipse drawn around the box, frame " << name << ": output " << restored2 << " dB\n";
+    EXPECT_GT(restored2, 25.0);
     EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
   }
 }

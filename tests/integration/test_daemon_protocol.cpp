@@ -82,6 +82,12 @@ TEST(DaemonProtocol, BadRequestsGetErrorsAndNeverHurtOtherClients) {
   expectError(R"({"id":11,"cmd":"diminish.on"})", 11, "no model");
   expectError(R"({"id":12,"cmd":"capture.stop"})", 12, "not capturing");
   expectError(R"({"id":13,"cmd":"config.get","key":"daemon.nothing"})", 13, "unknown option");
+  expectError(R"({"id":21,"cmd":"roi.region"})", 21, "give 'polygon' or 'ellipse'");
+  expectError(R"({"id":22,"cmd":"roi.region","polygon":"square"})", 22, "'polygon'");
+  expectError(R"({"id":23,"cmd":"roi.region","polygon":[[1,2],[3,"4"],[5,6]]})", 23, "[x, y]");
+  expectError(R"({"id":24,"cmd":"roi.region","ellipse":{"centre":[100,100]}})", 24, "'radii'");
+  expectError(R"({"id":25,"cmd":"roi.region","ellipse":{"centre":[100,100],"radii":[-5,9]}})", 25, "finite and positive");
+  expectError(R"({"id":26,"cmd":"roi.region","polygon":[[1,2],[30,4],[5,60]]})", 26, "no model");
   // The same connection still works after all that.
   ASSERT_TRUE(bad.sendRaw(R"({"id":14,"cmd":"config.get","key":"daemon.max_clients"})" "\n"));
   const auto value = replyTo(bad, 14);

@@ -240,7 +240,7 @@ std::string groupHelp(const std::string& word) {
   if (word == "capture") return "Pre-observation: start, stop (build the model), cancel (discard)";
   if (word == "model") return "Models in the daemon's state directory";
   if (word == "diminish") return "Diminish mode on or off";
-  if (word == "roi") return "Regions of interest (cylinders in model coordinates)";
+  if (word == "roi") return "Regions of interest (cylinders in model coordinates, or image regions drawn on the output)";
   if (word == "config") return "The daemon's effective configuration";
   return word;
 }
