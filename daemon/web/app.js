@@ -129,6 +129,12 @@ function showCalibrationProgress(p) {
     Math.round(100 * p.coverage) + '%' + (p.enough ? ' · enough: stop to calibrate' : '') + (p.hint ? ' · ' + p.hint : '');
 }
 
+// What an ROI is, for the list: a cylinder's radius and height (model units), a region's corners.
+function roiShape(roi) {
+  return roi.outline ? ['region', roi.outline.length + ' corners']
+                     : ['cylinder', 'r ' + roi.radius.toPrecision(3) + ', h ' + roi.height.toPrecision(3)];
+}
+
 function showRois(rois) {
   const body = $('rois').querySelector('tbody');
   body.textContent = '';
@@ -144,7 +150,7 @@ function showRois(rois) {
     radio.onchange = () => { selected = i; showRois(rois); };
     pick.appendChild(radio);
     row.appendChild(pick);
-    for (const text of ['#' + i, roi.radius.toPrecision(3), roi.height.toPrecision(3)]) {
+    for (const text of ['#' + i, ...roiShape(roi)]) {
       const cell = document.createElement('td');
       cell.textContent = text;
       row.appendChild(cell);
@@ -161,8 +167,9 @@ function showRois(rois) {
     row.appendChild(del);
     body.appendChild(row);
   });
-  $('roi-edit').hidden = selected < 0;
-  if (selected >= 0 && document.activeElement !== $('roi-radius') && document.activeElement !== $('roi-height')) {
+  // Only a cylinder has a radius and height to edit; a region is drawn again instead.
+  $('roi-edit').hidden = selected < 0 || !!rois[selected].outline;
+  if (!$('roi-edit').hidden && document.activeElement !== $('roi-radius') && document.activeElement !== $('roi-height')) {
     $('roi-radius').value = rois[selected].radius.toPrecision(4);
     $('roi-height').value = rois[selected].height.toPrecision(4);
   }
@@ -177,10 +184,74 @@ function pixelOf(event) {
   return { x, y, left: event.clientX - box.left, top: event.clientY - box.top };
 }
 
+// Drawing on the preview. Cylinder: a click where the object stands places it; a drag moves the
+// selected cylinder. Ellipse: drag a box around the object. Polygon: click its corners, then
+// double-click or "Finish polygon".
+const shapeHints = {
+  cylinder: 'Click where the object stands on its surface; drag to move the selected cylinder.',
+  ellipse: 'Drag a box around the object: the ellipse inside it is the ROI.',
+  polygon: 'Click the corners around the object, then double-click or press "Finish polygon".',
+};
 let pressed = null;
+let corners = [];  // the polygon being drawn, pixels of the output
+
+function shape() { return $('shape').value; }
+
+function setShape() {
+  $('shape-hint').textContent = shapeHints[shape()];
+  $('cylinder-size').hidden = shape() !== 'cylinder';
+  $('polygon-tools').hidden = shape() !== 'polygon';
+  $('marker').hidden = true;
+  corners = [];
+  drawSketch(null);
+}
+
+// The outline being drawn, in the stage's pixels (the preview may be scaled).
+function drawSketch(ellipseBox) {
+  const img = $('preview');
+  const box = img.getBoundingClientRect();
+  const sx = box.width / (img.naturalWidth || box.width), sy = box.height / (img.naturalHeight || box.height);
+  const e = $('sketch-ellipse'), p = $('sketch-polygon');
+  e.setAttribute('rx', 0);
+  e.setAttribute('ry', 0);
+  p.setAttribute('points', '');
+  if (ellipseBox) {
+    e.setAttribute('cx', ellipseBox.cx * sx);
+    e.setAttribute('cy', ellipseBox.cy * sy);
+    e.setAttribute('rx', ellipseBox.rx * sx);
+    e.setAttribute('ry', ellipseBox.ry * sy);
+  }
+  p.setAttribute('points', corners.map((c) => c.x * sx + ',' + c.y * sy).join(' '));
+  $('sketch').hidden = !ellipseBox && corners.length === 0;
+}
+
+function ellipseBetween(a, b) {
+  return { cx: (a.x + b.x) / 2, cy: (a.y + b.y) / 2, rx: Math.abs(b.x - a.x) / 2, ry: Math.abs(b.y - a.y) / 2 };
+}
+
 function onPress(event) {
   event.preventDefault();
   pressed = pixelOf(event);
+}
+
+function onMove(event) {
+  if (!pressed || shape() !== 'ellipse') return;
+  drawSketch(ellipseBetween(pressed, pixelOf(event)));
+}
+
+async function placeRegion(request) {
+  const rois = (status && status.rois) || [];
+  const append = $('append').checked;
+  request.append = append;
+  await act('place ROI', request, () => { selected = append ? rois.length : 0; });
+}
+
+async function finishPolygon() {
+  if (corners.length < 3) return say('a polygon needs at least 3 corners', true);
+  const polygon = corners.map((c) => [c.x, c.y]);
+  corners = [];
+  drawSketch(null);
+  await placeRegion({ cmd: 'roi.region', polygon });
 }
 
 async function onRelease(event) {
@@ -188,6 +259,17 @@ async function onRelease(event) {
   const from = pressed;
   pressed = null;
   const to = pixelOf(event);
+  if (shape() === 'ellipse') {
+    const e = ellipseBetween(from, to);
+    drawSketch(null);
+    if (e.rx < 3 || e.ry < 3) return say('drag a box around the object to draw an ellipse', true);
+    return placeRegion({ cmd: 'roi.region', ellipse: { centre: [e.cx, e.cy], radii: [e.rx, e.ry] } });
+  }
+  if (shape() === 'polygon') {
+    const last = corners[corners.length - 1];
+    if (!last || Math.hypot(to.x - last.x, to.y - last.y) > 2) corners.push({ x: to.x, y: to.y });
+    return drawSketch(null);
+  }
   const marker = $('marker');
   marker.style.left = to.left + 'px';
   marker.style.top = to.top + 'px';
@@ -195,7 +277,7 @@ async function onRelease(event) {
   const radius = Number($('radius-px').value) || 40, height = Number($('height-px').value) || 80;
   const rois = (status && status.rois) || [];
   const dragged = Math.hypot(to.x - from.x, to.y - from.y) > 8;
-  if (dragged && selected >= 0 && selected < rois.length) {
+  if (dragged && selected >= 0 && selected < rois.length && !rois[selected].outline) {
     // Move: place a new ROI where the drag ended, then put it in the selected one's place.
     try {
       await command({ cmd: 'roi.place', x: to.x, y: to.y, radius_px: radius, height_px: height, append: true });
@@ -279,7 +361,13 @@ function wire() {
   };
   $('view').onchange = () => setView($('view').value);
   $('stage').addEventListener('mousedown', onPress);
+  window.addEventListener('mousemove', onMove);
   window.addEventListener('mouseup', onRelease);
+  $('stage').addEventListener('dblclick', (event) => { event.preventDefault(); if (shape() === 'polygon') finishPolygon(); });
+  $('shape').onchange = setShape;
+  $('polygon-done').onclick = finishPolygon;
+  $('polygon-undo').onclick = () => { corners.pop(); drawSketch(null); };
+  setShape();
   $('capture-start').onclick = () => act('capture start', { cmd: 'capture.start' });
   $('capture-stop').onclick = () => act('capture stop', { cmd: 'capture.stop' });
   $('capture-cancel').onclick = () => act('capture cancel', { cmd: 'capture.cancel' });

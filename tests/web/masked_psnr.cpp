@@ -1,6 +1,7 @@
 // diminish_masked_psnr A B MASK: the PSNR (dB) of image A against image B inside MASK (255
 // inside), both compared as grey, the measure of the daemon's integration test
-// (test_daemon_lifecycle.cpp). Prints {"psnr": dB, "pixels": N}; exit 2 on unreadable input.
+// (test_daemon_lifecycle.cpp). Prints {"psnr": dB, "pixels": N, "box": [x, y, width, height]}
+// (the box: MASK's bounding rectangle); exit 2 on unreadable input.
 #include <cmath>
 #include <iostream>
 
@@ -28,6 +29,8 @@ int main(int argc, char** argv) {
         ++count;
       }
   const double psnr = count ? 10 * std::log10(255.0 * 255.0 / std::max(sum / double(count), 1e-12)) : NAN;
-  std::cout << "{\"psnr\": " << (std::isfinite(psnr) ? psnr : -1) << ", \"pixels\": " << count << "}\n";
+  const cv::Rect box = cv::boundingRect(mask);
+  std::cout << "{\"psnr\": " << (std::isfinite(psnr) ? psnr : -1) << ", \"pixels\": " << count << ", \"box\": [" << box.x
+            << ", " << box.y << ", " << box.width << ", " << box.height << "]}\n";
   return 0;
 }

@@ -6,7 +6,9 @@ them), opens the page in Debian's headless chromium and drives it over the DevTo
 way an installer would: the preview must show frames; a click on the preview where the box
 stands places the ROI; the "On" button turns diminish on; the "Snapshot" button takes a snapshot,
 and its output is scored inside the box against the untouched frame (the bounds of the daemon's
-integration test: > 18 dB, and 6 dB above the frame with the box). Screenshots are kept in OUT.
+integration test: > 18 dB, and 6 dB above the frame with the box). Then the shape selector: an
+ellipse dragged around the box replaces the cylinder and is scored the same way, and a polygon of
+four clicked corners is added beside it. Screenshots are kept in OUT.
 
 Exit 0 on success, 1 on a failure, 77 (skip) only when chromium cannot start or the data is
 missing, saying which.
@@ -256,6 +258,60 @@ listen = "127.0.0.1:0"
         log("the drag moved the ROI by %.3f model units (radius %.3f)" % (shift, before[0]["radius"]))
         if not shift > 0.2 * before[0]["radius"]:
             fail("the drag hardly moved the ROI")
+
+        # An ellipse drawn around the box, as the installer of a fixed camera would: the page's
+        # shape selector, then a drag across the box on the preview. The drag's rectangle is the
+        # box's (over the looped frames 56-59), grown so that the ellipse inside it holds the box.
+        masks = [out + "/box/mask/%06d.png" % (56 + i) for i in range(4)]
+        boxes = [json.loads(run([args.tests_bin + "/diminish_masked_psnr", m, m, m]))["box"] for m in masks]
+        bx0 = min(b[0] for b in boxes) - 4
+        by0 = min(b[1] for b in boxes) - 4
+        bx1 = max(b[0] + b[2] for b in boxes) + 4
+        by1 = max(b[1] + b[3] for b in boxes) + 4
+        cx, cy = (bx0 + bx1) / 2, (by0 + by1) / 2
+        rx, ry = (bx1 - bx0) / 2 * 2 ** 0.5, (by1 - by0) / 2 * 2 ** 0.5
+        tab.evaluate("(() => { const s = document.getElementById('shape'); s.value = 'ellipse'; s.onchange(); })()")
+
+        def page_xy(px, py):
+            # Where output pixel (px, py) is on the page now (a button click may have scrolled it).
+            r = tab.evaluate("(() => { window.scrollTo(0, 0); const r = document.getElementById('preview').getBoundingClientRect();"
+                             " return [r.left, r.top, r.width, r.height]; })()")
+            return r[0] + px * r[2] / size[0], r[1] + py * r[3] / size[1]
+        tab.drag(*page_xy(cx - rx, cy - ry), *page_xy(cx + rx, cy + ry))
+        region = wait_for("one image region from the drag", lambda: (lambda rois: rois if len(rois) == 1 and "outline" in rois[0]
+                                                                    else None)(status()["rois"] or []), 30)
+        log("ellipse drawn around the box: a region of %d corners" % len(region[0]["outline"]))
+        start = status()["diminish"]["frames_diminished"]
+        wait_for("frames diminished with the region", lambda: status()["diminish"]["frames_diminished"] > start + 15, 60)
+        tab.click_element("snapshot")
+        shot2 = wait_for("the region's snapshot", lambda: (lambda d: d if d and d["name"] != shot["name"] else None)(
+            json.loads(tab.evaluate("document.getElementById('snapshot-links').dataset.snapshot") or "null")), 30)
+        tab.screenshot(out + "/page-region.png")
+        if not shot2["diminished"]:
+            fail("the region's snapshot was not diminished: " + json.dumps(shot2))
+        name = "%06d.png" % (56 + shot2["source_index"])
+        output2 = out + "/state/snapshots/%s-output.png" % shot2["name"]
+        untouched, mask = out + "/box/untouched/" + name, out + "/box/mask/" + name
+        restored2 = json.loads(run([args.tests_bin + "/diminish_masked_psnr", output2, untouched, mask]))
+        with_box2 = json.loads(run([args.tests_bin + "/diminish_masked_psnr", out + "/state/snapshots/%s-input.png" % shot2["name"],
+                                    untouched, mask]))
+        log("inside the box with the ellipse, frame %s: output %.1f dB, input with the box %.1f dB"
+            % (name, restored2["psnr"], with_box2["psnr"]))
+        if not (restored2["psnr"] > 18.0 and restored2["psnr"] > with_box2["psnr"] + 6.0):
+            fail("the box was not removed well enough with the ellipse")
+
+        # A polygon: four corners clicked, then "Finish polygon"; with "add" it joins the ellipse.
+        tab.evaluate("(() => { const s = document.getElementById('shape'); s.value = 'polygon'; s.onchange();"
+                     " document.getElementById('append').checked = true; })()")
+        for px, py in [(40, 40), (110, 40), (110, 100), (40, 100)]:
+            tab.click(*page_xy(px, py))
+        tab.click_element("polygon-done")
+        rois = wait_for("the ellipse and a polygon", lambda: (lambda rois: rois if len(rois) == 2 else None)(status()["rois"] or []), 30)
+        if len(rois[1].get("outline", [])) != 4:
+            fail("the polygon is not a region of 4 corners: " + json.dumps(rois[1]))
+        wait_for("the list to show both regions", lambda: tab.evaluate(
+            "document.querySelectorAll('#rois tbody tr').length") == 2, 30)
+        log("polygon of 4 corners added beside the ellipse")
 
         # The page's machine endpoints, as a monitoring system reads them.
         metrics = urllib.request.urlopen(url + "metrics", timeout=30).read().decode()
