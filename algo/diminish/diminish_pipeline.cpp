@@ -120,6 +120,9 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   photometric_.setModel(m);
   compositor_.setBlurRadius(options.blur_radius);
   up_ = m.scene_up ? m.scene_up : estimateSceneUp(m);
+  // A still or pan-tilt camera's model: every keyframe shares one centre, and so does the live
+  // camera; it is tracked as a rotation about it.
+  if (m.metadata.camera_motion != "parallax") tracker_.setFixedCentre(m.keyframes.front().pose.cameraCentre());
   int f = options.tracking_downscale;
   if (f == 0) {
     f = 1;

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -93,6 +94,22 @@ void PoseSolver::solve(const std::vector<cv::Point3f>& object, const std::vector
   refineFrom(object, image, k, gate, result);
 }
 
+WorldToCamera PoseSolver::fitRotationAboutCentre(const cv::Matx33d& k) const {
+  const Eigen::Vector3d& centre = *fixed_centre_;
+  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < in_object_.size(); ++i) {
+    const Eigen::Vector3d from = (Eigen::Vector3d(in_object_[i].x, in_object_[i].y, in_object_[i].z) - centre).normalized();
+    const Eigen::Vector3d to =
+        Eigen::Vector3d((in_image_[i].x - k(0, 2)) / k(0, 0), (in_image_[i].y - k(1, 2)) / k(1, 1), 1).normalized();
+    h += to * from.transpose();
+  }
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  const Eigen::Matrix3d rotation = svd.matrixU() * d * svd.matrixV().transpose();
+  return WorldToCamera::fromRt(rotation, -rotation * centre);
+}
+
 void PoseSolver::setPose(const WorldToCamera& pose) {
   const Eigen::AngleAxisd turn(pose.rotation);
   for (int i = 0; i < 3; ++i) {
@@ -136,7 +153,8 @@ void PoseSolver::refineFrom(const std::vector<cv::Point3f>& object, const std::v
     const double angle = rotation_vector_.norm();
     pose.rotation = angle > 0 ? Eigen::AngleAxisd(angle, rotation_vector_ / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
     pose.translation = translation_;
-    refinePoseLm(in_object_, in_image_, k, pose);
+    if (fixed_centre_) pose = fitRotationAboutCentre(k);
+    else refinePoseLm(in_object_, in_image_, k, pose);
     setPose(pose);
     if (!pose.isFinite()) {
       result.failure = "pose refinement diverged";

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <utility>
+#include <optional>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -45,6 +46,10 @@ class PoseSolver {
              const WorldToCamera* guess, const Gate& gate, TrackingResult& result);
   // Per point of the last solve(): 1 when it agrees with the refined pose.
   const std::vector<uchar>& inlierMask() const { return inlier_mask_; }
+  // A camera that only turns (a still or pan-tilt camera's model): the centre is fixed in world
+  // coordinates and the refinement fits the rotation alone (RANSAC's 6-DoF pose still picks the
+  // inliers). nullopt: the general 6-DoF pose.
+  void setFixedCentre(std::optional<Eigen::Vector3d> centre) { fixed_centre_ = centre; }
 
  private:
   void setPose(const WorldToCamera& pose);
@@ -56,7 +61,12 @@ class PoseSolver {
   void refineFrom(const std::vector<cv::Point3f>& object, const std::vector<cv::Point2f>& image, const cv::Matx33d& k,
                   const Gate& gate, TrackingResult& result);
 
+  // The rotation about fixed_centre_ that best turns the world bearings of in_object_ into the
+  // camera bearings of in_image_ (Kabsch; no allocation).
+  WorldToCamera fitRotationAboutCentre(const cv::Matx33d& k) const;
+
   Eigen::Vector3d rotation_vector_ = Eigen::Vector3d::Zero(), translation_ = Eigen::Vector3d::Zero();  // the estimate
+  std::optional<Eigen::Vector3d> fixed_centre_;
   Ransac ransac_kind_;
   PnpRansac ransac_;
   std::vector<int> ransac_inliers_;
@@ -118,6 +128,8 @@ class SynthesisTracker {
 
   // Forgets the motion used for prediction.
   void reset() { have_last_ = false; }
+  // See PoseSolver::setFixedCentre.
+  void setFixedCentre(std::optional<Eigen::Vector3d> centre) { solver_.setFixedCentre(centre); }
   // The pose the last call started from (previous_pose, or its constant-velocity prediction).
   const WorldToCamera& lastPrediction() const { return predicted_; }
   const TrackingOptions& options() const { return options_; }

@@ -5,6 +5,7 @@
 // is knocked after it was drawn. A camera that only turns: a 60-degree pan of the synthetic
 // generator's scene captured as a rotation-only model, a patch removed from views between its
 // keyframes.
+#include <algorithm>
 #include <optional>
 
 #include <gtest/gtest.h>
@@ -168,6 +169,53 @@ TEST_F(StillCameraDiminish, AnEllipseStaysOnTheSceneWhenTheCameraIsKnockedAfterw
   EXPECT_GT(s.diminished.psnr_mask, s.telea.psnr_mask + 6);
 }
 
+// The stale-model check as in the moving case: the still frames looped, an ellipse drawn on the
+// picture, and for ten frames the scene around it changed (turned upside down within 40 px of
+// it, as DiminishLoop.AStaleModelFallsBackToTheLiveFrameAndRecovers does): noticed within
+// stale_frames, the live frame passed through meanwhile, diminishing again once it is back.
+TEST_F(StillCameraDiminish, AChangedSceneAroundTheRegionIsAStaleModel) {
+  DiminishOptions options;
+  options.stale_frames = 4;
+  DiminishPipeline pipeline(model_, video_.intrinsics, options, RenderSettings{});
+  const CameraIntrinsics view = video_.intrinsics.withoutDistortion();
+  cv::Mat out;
+  std::vector<DiminishState> states;
+  constexpr int kFrames = 30, kChangeBegin = 10, kChangeEnd = 20;
+  for (int i = 0; i < kFrames; ++i) {
+    cv::Mat frame = video_.frames[size_t(i % kHeldEnd)].clone();
+    if (i >= kChangeBegin && i < kChangeEnd && !pipeline.rois().empty()) {
+      cv::Mat ring = cv::Mat::zeros(frame.size(), CV_8U), flipped;
+      const cv::Rect around(kPatch.x - 40, kPatch.y - 40, kPatch.width + 80, kPatch.height + 80);
+      ring(around & cv::Rect(0, 0, frame.cols, frame.rows)).setTo(255);
+      cv::flip(frame, flipped, -1);
+      flipped.copyTo(frame, ring);
+    }
+    ImageFrame f;
+    f.image = frame;
+    f.sequence = uint64_t(i);
+    f.source_index = i;
+    const DiminishFrameResult r = pipeline.process(f, out);
+    ASSERT_TRUE(r.pose) << "frame " << i;
+    if (pipeline.rois().empty()) {
+      const cv::Size2f radii(float(kPatch.width / std::sqrt(2.0) + 4), float(kPatch.height / std::sqrt(2.0) + 4));
+      const auto roi = pipeline.placeRegion(ellipseOutline({kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height / 2.0f}, radii, 0));
+      ASSERT_TRUE(roi);
+      pipeline.setRois({*roi});
+      continue;
+    }
+    states.push_back(r.state);
+    if (r.state == DiminishState::StaleModel) EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0) << "frame " << i;
+  }
+  // states[k] is frame k + 1.
+  const auto stale_at = std::find(states.begin(), states.end(), DiminishState::StaleModel);
+  ASSERT_NE(stale_at, states.end()) << "the changed scene was never noticed";
+  const int first_stale = int(stale_at - states.begin()) + 1;
+  std::printf("still camera, scene changed around the ellipse at frame %d: stale from frame %d\n", kChangeBegin, first_stale);
+  EXPECT_GE(first_stale, kChangeBegin);
+  EXPECT_LE(first_stale, kChangeBegin + options.stale_frames + 1);
+  EXPECT_EQ(states.back(), DiminishState::Tracking) << "the model matches again once the change is gone";
+}
+
 namespace {
 
 // From one centre, the view turns about the vertical by `pan` degrees and up by `tilt`.
@@ -211,6 +259,7 @@ TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
   const cv::Size patch_size(56, 50);
   eval::RestorationScorer out_score, telea_score;
   size_t lost = 0, scored = 0;
+  double worst_error_deg = 0;
   cv::Mat out;
   // Views between keyframes (every 6 degrees from -30), the first near the start of the sweep so
   // that relocalization has a keyframe next to it. The patch is something in the scene: pasted
@@ -252,7 +301,8 @@ TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
     // The rotation against the truth (both relative to the first captured frame).
     const Eigen::Matrix3d relative = truth.rotation * first.rotation.transpose();
     const double error = std::acos(std::clamp(((r.pose->rotation.transpose() * relative).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
-    EXPECT_LE(error, 0.3) << "pan " << pans[j];
+    EXPECT_LE(error, 0.2) << "pan " << pans[j];
+    worst_error_deg = std::max(worst_error_deg, error);
     cv::Mat mask = cv::Mat::zeros(clean.size(), CV_8U), telea;
     mask(patch).setTo(255);
     eval::inpaintBaseline(occluded, mask, eval::InpaintMethod::Telea, telea);
@@ -261,8 +311,8 @@ TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
     ++scored;
   }
   const auto restored = out_score.result(), telea = telea_score.result();
-  std::printf("rotation only: %zu keyframes; patch PSNR %.2f dB, Telea %.2f dB over %zu views, %zu lost\n",
-              model->keyframes.size(), restored.psnr_mask, telea.psnr_mask, scored, lost);
+  std::printf("rotation only: %zu keyframes; patch PSNR %.2f dB, Telea %.2f dB over %zu views, %zu lost; rotation within %.3f deg\n",
+              model->keyframes.size(), restored.psnr_mask, telea.psnr_mask, scored, lost, worst_error_deg);
   EXPECT_EQ(lost, 0u);
   EXPECT_EQ(scored, std::size(pans));
   EXPECT_GT(restored.psnr_mask, telea.psnr_mask + 6);
@@ -292,6 +342,7 @@ TEST(SyntheticStillCamera, AKnockIsTrackedWithin0_2Degrees) {
   ASSERT_EQ(session.model().metadata.camera_motion, "still");
   DiminishPipeline pipeline(std::make_shared<const TexturedModel>(session.model()), camera, DiminishOptions{},
                             RenderSettings{});
+  const Eigen::Vector3d centre = session.model().keyframes.front().pose.cameraCentre();
   cv::Mat out;
   // As mounted, then knocked: turned by up to a degree (a few pixels) and left there.
   const std::pair<double, double> knocks[] = {{0, 0}, {0, 0}, {0.4, 0.2}, {0.8, 0.5}, {0.8, 0.5}, {1.0, -0.3}};
@@ -311,6 +362,8 @@ TEST(SyntheticStillCamera, AKnockIsTrackedWithin0_2Degrees) {
     const double shift = stillViewShiftPx(*r.pose, pipeline.view());
     std::printf("still camera knocked %.2f deg: tracked within %.3f deg, picture moved %.2f px\n", knock, error, shift);
     EXPECT_LE(error, 0.2) << "knock " << j;
+    // Tracked (not relocalized) as a rotation about the model's one centre.
+    if (!r.relocalized) EXPECT_LT((r.pose->cameraCentre() - centre).norm(), 1e-9) << "knock " << j;
     EXPECT_NEAR(shift, camera.fx * std::tan(knock * M_PI / 180), 1.0) << "knock " << j;
   }
 }
