@@ -7,7 +7,6 @@
 #include <sstream>
 #include <stdexcept>
 
-#include <Eigen/SVD>
 
 namespace diminish {
 
@@ -44,10 +43,7 @@ Eigen::Vector3d rayOf(const CameraIntrinsics& k, const cv::Point2f& ideal) {
 Eigen::Matrix3d fitRotation(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to) {
   Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
   for (size_t i = 0; i < from.size(); ++i) h += to[i] * from[i].transpose();
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) d(2, 2) = -1;
-  return svd.matrixU() * d * svd.matrixV().transpose();
+  return orthonormalize(h);  // Kabsch
 }
 
 Eigen::Matrix3d fitRotationRansac(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to,

@@ -47,7 +47,9 @@ RelativePose relativePose(const WorldToCamera& first, const WorldToCamera& secon
 // The pose of a camera that moved by `motion` from the camera at `first`.
 WorldToCamera applyMotion(const WorldToCamera& first, const RelativePose& motion);
 
-// Nearest rotation matrix (SVD), for poses read from text with few digits.
+// Nearest rotation matrix (SVD), for poses read from text with few digits. Also Kabsch's fit:
+// for H = sum of to_i from_i^T, orthonormalize(H) is the rotation that best turns the from_i
+// onto the to_i.
 Eigen::Matrix3d orthonormalize(const Eigen::Matrix3d& r);
 // Angle in radians between two rotations.
 double rotationAngleBetween(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b);

@@ -6,7 +6,6 @@
 #include <limits>
 
 #include <Eigen/Geometry>
-#include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -103,10 +102,7 @@ WorldToCamera PoseSolver::fitRotationAboutCentre(const cv::Matx33d& k) const {
         Eigen::Vector3d((in_image_[i].x - k(0, 2)) / k(0, 0), (in_image_[i].y - k(1, 2)) / k(1, 1), 1).normalized();
     h += to * from.transpose();
   }
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
-  const Eigen::Matrix3d rotation = svd.matrixU() * d * svd.matrixV().transpose();
+  const Eigen::Matrix3d rotation = orthonormalize(h);  // Kabsch
   return WorldToCamera::fromRt(rotation, -rotation * centre);
 }
 
