@@ -2,29 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 
 #include "algo/capture/rotation_sweep.h"
 #include "algo/capture/two_view_geometry.h"
+#include "algo/core/numbers.h"
 
 namespace diminish {
 
 namespace {
-
-double median(std::vector<double> values) {
-  if (values.empty()) return 0;
-  const auto mid = values.begin() + values.size() / 2;
-  std::nth_element(values.begin(), mid, values.end());
-  return *mid;
-}
-
-std::string fixed(double v, int digits = 1) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(digits);
-  s << v;
-  return s.str();
-}
 
 constexpr double kDegree = M_PI / 180.0;
 
@@ -77,15 +62,7 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
   if (!started_ || previous.empty()) return start(image, grey, index, timestamp_ns);
 
   tracker_.track(previous, pyramid, current_pixels_, next_pixels_, ok_);
-  size_t kept = 0;
-  for (size_t i = 0; i < ok_.size(); ++i)
-    if (ok_[i]) {
-      initial_pixels_[kept] = initial_pixels_[i];
-      current_pixels_[kept] = next_pixels_[i];
-      ++kept;
-    }
-  initial_pixels_.resize(kept);
-  current_pixels_.resize(kept);
+  const size_t kept = keepTracked(ok_, next_pixels_, initial_pixels_, current_pixels_);
   ++frames_;
   const bool timed_out = frames_ >= options_.max_bootstrap_frames;
 
@@ -103,7 +80,7 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
   undistortToIdeal(intrinsics_, current_pixels_, second);
   std::vector<double> displacement(kept);
   for (size_t i = 0; i < kept; ++i) displacement[i] = cv::norm(second[i] - first[i]);
-  update.median_displacement_px = median(displacement);
+  update.median_displacement_px = medianInPlace(displacement);
   const auto too_little_parallax = [&](const std::string& what) {
     return "too little parallax: " + what + " after " + std::to_string(frames_) + " frames from frame " +
            std::to_string(initial_index_);
@@ -116,18 +93,18 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
   const double still_fraction = double(still) / double(kept);
   if (update.median_displacement_px >= options_.min_parallax_px && still_fraction >= options_.max_still_fraction) {
     update.message = "waiting: the camera is not moving (" + fixed(100 * still_fraction, 0) +
-                     "% of the corners stayed within " + fixed(options_.still_corner_px) + " px; the rest move with an object)";
+                     "% of the corners stayed within " + fixed(options_.still_corner_px, 1) + " px; the rest move with an object)";
     if (timed_out)
       return fail(too_little_parallax(fixed(100 * still_fraction, 0) + "% of the corners did not move: a still camera"),
                   image, grey, index, timestamp_ns);
     return update;
   }
   if (update.median_displacement_px < options_.min_parallax_px) {
-    update.message = "waiting for parallax: corners moved " + fixed(update.median_displacement_px) + " px (need " +
-                     fixed(options_.min_parallax_px) + ")";
+    update.message = "waiting for parallax: corners moved " + fixed(update.median_displacement_px, 1) + " px (need " +
+                     fixed(options_.min_parallax_px, 1) + ")";
     if (timed_out)
-      return fail(too_little_parallax("median corner motion " + fixed(update.median_displacement_px) + " px < " +
-                                      fixed(options_.min_parallax_px) + " px"),
+      return fail(too_little_parallax("median corner motion " + fixed(update.median_displacement_px, 1) + " px < " +
+                                      fixed(options_.min_parallax_px, 1) + " px"),
                   image, grey, index, timestamp_ns);
     return update;
   }
@@ -138,7 +115,7 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
   // corners several pixels off the best rotation by the time the triangulation angle is enough.
   const double off_rotation = medianOffRotationPx(intrinsics_, first, second);
   if (off_rotation < options_.rotation_max_residual_px) {
-    update.message = "waiting: the camera only turned (the corners moved " + fixed(update.median_displacement_px) +
+    update.message = "waiting: the camera only turned (the corners moved " + fixed(update.median_displacement_px, 1) +
                      " px but stay within " + fixed(off_rotation, 2) + " px of a pure rotation)";
     if (timed_out)
       return fail(too_little_parallax("the camera only turned (corners " + fixed(off_rotation, 2) +
@@ -182,13 +159,13 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
       good.push_back(i);
       points.push_back(x);
     }
-    const double median_angle = median(angles) / kDegree;
-    const double median_parallax = median(parallax);
+    const double median_angle = medianInPlace(angles) / kDegree;
+    const double median_parallax = medianInPlace(parallax);
     if (median_angle < options_.min_triangulation_angle_deg) {
       parallax_problem = true;
       reason = "median triangulation angle " + fixed(median_angle, 2) + " deg < " +
                fixed(options_.min_triangulation_angle_deg, 2) + " deg (rotation-free motion " +
-               fixed(median_parallax) + " px)";
+               fixed(median_parallax, 1) + " px)";
     } else if (int(points.size()) < options_.min_points) {
       reason = "only " + std::to_string(points.size()) + " points triangulated (need " +
                std::to_string(options_.min_points) + ")";
@@ -196,7 +173,7 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
       // Fix the scale: median depth in the initial frame = 1.
       std::vector<double> depths;
       for (const auto& p : points) depths.push_back(p.z());
-      const double scale = 1.0 / median(depths);
+      const double scale = 1.0 / medianInPlace(depths);
       result_ = BootstrapResult{};
       result_.initial_image = initial_image_;
       image.copyTo(result_.final_image);

@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "algo/capture/two_view_geometry.h"
+#include "algo/core/numbers.h"
 
 namespace diminish {
 
@@ -39,14 +40,6 @@ WorldToCamera fromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
   cv::cv2eigen(r, pose.rotation);
   cv::cv2eigen(tvec, pose.translation);
   return pose;
-}
-
-std::string fixed(double v, int digits = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(digits);
-  s << v;
-  return s.str();
 }
 
 }  // namespace
@@ -541,8 +534,8 @@ CaptureSummary CaptureSession::finish() {
   summary.message = std::to_string(summary.keyframes) + " keyframes, " + std::to_string(summary.vertices) +
                     " vertices, " + std::to_string(summary.triangles) + " triangles";
   if (summary.bundle.ran)
-    summary.message += "; bundle adjustment RMS " + fixed(summary.bundle.rms_before_px) + " -> " +
-                       fixed(summary.bundle.rms_after_px) + " px";
+    summary.message += "; bundle adjustment RMS " + fixed(summary.bundle.rms_before_px, 2) + " -> " +
+                       fixed(summary.bundle.rms_after_px, 2) + " px";
   return summary;
 }
 

@@ -112,4 +112,18 @@ const cv::Mat& greyOf(const cv::Mat& image, cv::Mat& buffer) {
   return buffer;
 }
 
+size_t keepTracked(const std::vector<uchar>& ok, const std::vector<cv::Point2f>& next, std::vector<cv::Point2f>& origin,
+                   std::vector<cv::Point2f>& current) {
+  size_t kept = 0;
+  for (size_t i = 0; i < ok.size(); ++i)
+    if (ok[i]) {
+      origin[kept] = origin[i];
+      current[kept] = next[i];
+      ++kept;
+    }
+  origin.resize(kept);
+  current.resize(kept);
+  return kept;
+}
+
 }  // namespace diminish

@@ -20,6 +20,12 @@ struct LkPyramid {
   bool empty() const { return levels.empty(); }
 };
 
+// Keeps the tracks that `ok` marks after LkTracker::track from `current` into `next`: `origin`
+// (where each track began) and `current` (set to its new position) are compacted to them, in
+// order. Returns how many are kept.
+size_t keepTracked(const std::vector<uchar>& ok, const std::vector<cv::Point2f>& next, std::vector<cv::Point2f>& origin,
+                   std::vector<cv::Point2f>& current);
+
 class LkTracker {
  public:
   explicit LkTracker(const CaptureOptions& options) : options_(options) {}

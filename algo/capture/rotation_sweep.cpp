@@ -4,9 +4,10 @@
 #include <cmath>
 #include <limits>
 #include <random>
-#include <sstream>
 #include <stdexcept>
 
+#include "algo/capture/still_camera.h"
+#include "algo/core/numbers.h"
 
 namespace diminish {
 
@@ -21,14 +22,6 @@ constexpr double kMinInlierFraction = 0.5;
 constexpr double kGridStepDeg = 2.5;       // the sphere's tessellation
 constexpr double kMaxElevationDeg = 80;    // the grid stops short of the poles
 constexpr double kSeenMargin = 0.15;       // a keyframe "sees" this far past its image
-
-std::string fixed(double v, int digits = 1) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(digits);
-  s << v;
-  return s.str();
-}
 
 double rotationAngleDeg(const Eigen::Matrix3d& r) {
   return std::acos(std::clamp((r.trace() - 1) / 2, -1.0, 1.0)) / kDegree;
@@ -77,22 +70,36 @@ Eigen::Matrix3d fitRotationRansac(const std::vector<Eigen::Vector3d>& from, cons
   return fa.size() >= 2 ? fitRotation(fa, fb) : best;
 }
 
-double medianOffRotationPx(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
-                           const std::vector<cv::Point2f>& second) {
+namespace {
+
+// The rotation that turns the rays of the pixels `first` into those of `second` (fitRotationRansac);
+// `off_px` gets each pair's distance from it (pixels at the mean focal length), `inliers` RANSAC's verdict.
+Eigen::Matrix3d fitPixelRotation(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
+                                 const std::vector<cv::Point2f>& second, unsigned seed, std::vector<double>& off_px,
+                                 std::vector<char>& inliers) {
   const size_t n = std::min(first.size(), second.size());
-  if (n < 2) return std::numeric_limits<double>::infinity();
   std::vector<Eigen::Vector3d> from(n), to(n);
   for (size_t i = 0; i < n; ++i) {
     from[i] = rayOf(intrinsics, first[i]);
     to[i] = rayOf(intrinsics, second[i]);
   }
   const double focal = 0.5 * (intrinsics.fx + intrinsics.fy);
+  const Eigen::Matrix3d r = fitRotationRansac(from, to, kRansacPx / focal, inliers, seed);
+  off_px.resize(n);
+  for (size_t i = 0; i < n; ++i) off_px[i] = std::acos(std::clamp((r * from[i]).dot(to[i]), -1.0, 1.0)) * focal;
+  return r;
+}
+
+}  // namespace
+
+double medianOffRotationPx(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
+                           const std::vector<cv::Point2f>& second) {
+  const size_t n = std::min(first.size(), second.size());
+  if (n < 2) return std::numeric_limits<double>::infinity();
+  std::vector<double> off;
   std::vector<char> inliers;
-  const Eigen::Matrix3d r = fitRotationRansac(from, to, kRansacPx / focal, inliers, unsigned(n));
-  std::vector<double> off(n);
-  for (size_t i = 0; i < n; ++i) off[i] = std::acos(std::clamp((r * from[i]).dot(to[i]), -1.0, 1.0)) * focal;
-  std::nth_element(off.begin(), off.begin() + n / 2, off.end());
-  return off[n / 2];
+  fitPixelRotation(intrinsics, first, second, unsigned(n), off, inliers);
+  return medianInPlace(off);
 }
 
 RotationSweepTracker::RotationSweepTracker(const CameraIntrinsics& intrinsics, const CaptureOptions& options)
@@ -131,35 +138,20 @@ void RotationSweepTracker::feed(const cv::Mat& image, const cv::Mat& grey, const
     return;
   }
   tracker_.track(previous, pyramid, current_, next_, ok_);
-  size_t kept = 0;
-  for (size_t i = 0; i < ok_.size(); ++i)
-    if (ok_[i]) {
-      keyframe_pixels_[kept] = keyframe_pixels_[i];
-      current_[kept] = next_[i];
-      ++kept;
-    }
-  keyframe_pixels_.resize(kept);
-  current_.resize(kept);
+  const size_t kept = keepTracked(ok_, next_, keyframe_pixels_, current_);
   if (kept < kMinTracks) return breakSweep("the corners were lost (" + std::to_string(kept) + " tracked): too fast a turn");
 
   undistortToIdeal(intrinsics_, keyframe_pixels_, ideal_a_);
   undistortToIdeal(intrinsics_, current_, ideal_b_);
-  std::vector<Eigen::Vector3d> from(kept), to(kept);
-  for (size_t i = 0; i < kept; ++i) {
-    from[i] = rayOf(intrinsics_, ideal_a_[i]);
-    to[i] = rayOf(intrinsics_, ideal_b_[i]);
-  }
-  const double focal = 0.5 * (intrinsics_.fx + intrinsics_.fy);
-  std::vector<char> inliers;
-  const Eigen::Matrix3d relative = fitRotationRansac(from, to, kRansacPx / focal, inliers, unsigned(frames_));
-  std::vector<double> residuals;
+  const Eigen::Matrix3d relative = fitPixelRotation(intrinsics_, ideal_a_, ideal_b_, unsigned(frames_), off_px_, inliers_);
+  size_t agreeing = 0;
   for (size_t i = 0; i < kept; ++i)
-    if (inliers[i]) residuals.push_back(std::acos(std::clamp((relative * from[i]).dot(to[i]), -1.0, 1.0)) * focal);
-  const double fraction = double(residuals.size()) / double(kept);
+    if (inliers_[i]) off_px_[agreeing++] = off_px_[i];
+  off_px_.resize(agreeing);
+  const double fraction = double(agreeing) / double(kept);
   if (fraction < kMinInlierFraction)
     return breakSweep("only " + fixed(100 * fraction, 0) + "% of the corners moved as one rotation");
-  std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
-  residual_px_ = residuals[residuals.size() / 2];
+  residual_px_ = medianInPlace(off_px_);
   if (residual_px_ > options_.rotation_max_residual_px)
     return breakSweep("the view did not move as a pure rotation (the corners are " + fixed(residual_px_, 2) +
                       " px off the best rotation, more than " + fixed(options_.rotation_max_residual_px, 2) +
@@ -172,7 +164,7 @@ void RotationSweepTracker::feed(const cv::Mat& image, const cv::Mat& grey, const
 std::string RotationSweepTracker::notSweepReason() const {
   if (isSweep()) return "";
   if (broken_) return "not a rotation sweep: " + why_broken_;
-  return "turned " + fixed(sweep_deg_) + " deg (a rotation-only model needs " + fixed(options_.min_rotation_sweep_deg) + ")";
+  return "turned " + fixed(sweep_deg_, 1) + " deg (a rotation-only model needs " + fixed(options_.min_rotation_sweep_deg, 1) + ")";
 }
 
 TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes, const CameraIntrinsics& intrinsics) {
@@ -231,12 +223,7 @@ TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes,
       model.triangles.push_back({vertex(r, c), vertex(r + 1, c), vertex(r, c1)});
       model.triangles.push_back({vertex(r, c1), vertex(r + 1, c), vertex(r + 1, c1)});
     }
-  model.fans = buildTriangleFans(model.triangles, model.vertices.size());
-  model.colour_ratios.assign(model.vertices.size(), ColourRatio(1, 1, 1));
-  model.scene_up = Eigen::Vector3d(0, -1, 0);
-  model.metadata.scale_convention = "median-depth";
-  model.metadata.calibration = intrinsics;
-  model.metadata.camera_motion = "rotation";
+  finishModelWithoutParallax(model, intrinsics, "rotation");
   return model;
 }
 

@@ -61,6 +61,8 @@ class RotationSweepTracker {
   CaptureOptions options_;
   LkTracker tracker_;
   std::vector<cv::Point2f> keyframe_pixels_, current_, next_, ideal_a_, ideal_b_;
+  std::vector<double> off_px_;  // each corner's distance from the fitted rotation
+  std::vector<char> inliers_;
   std::vector<uchar> ok_;
   size_t keyframe_corners_ = 0;  // detected in the last keyframe: a new one when half are lost
   std::vector<RotationKeyframe> keyframes_;

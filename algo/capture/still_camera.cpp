@@ -73,16 +73,9 @@ void StillCameraMonitor::feed(const cv::Mat& image, const cv::Mat& grey, const L
   if (previous.empty() || run_frames_ == 0) return startRun(image, grey);
 
   tracker_.track(previous, pyramid, current_, next_, ok_);
-  size_t kept = 0, unmoved = 0;
-  for (size_t i = 0; i < ok_.size(); ++i) {
-    if (!ok_[i]) continue;
-    reference_[kept] = reference_[i];
-    current_[kept] = next_[i];
-    if (cv::norm(current_[kept] - reference_[kept]) <= options_.still_max_shift_px) ++unmoved;
-    ++kept;
-  }
-  reference_.resize(kept);
-  current_.resize(kept);
+  const size_t kept = keepTracked(ok_, next_, reference_, current_);
+  size_t unmoved = 0;
+  for (size_t i = 0; i < kept; ++i) unmoved += cv::norm(current_[i] - reference_[i]) <= options_.still_max_shift_px;
   unmoved_fraction_ = kept ? double(unmoved) / double(kept) : 0.0;
   // The same test as the bootstrap's still-camera check: enough corners that have not moved at
   // all means the camera has not, whatever moves in front of it.
@@ -173,13 +166,17 @@ TexturedModel buildStillModel(const std::vector<cv::Mat>& frames, const CameraIn
       model.triangles.push_back({at(r, c), at(r + 1, c), at(r, c + 1)});
       model.triangles.push_back({at(r, c + 1), at(r + 1, c), at(r + 1, c + 1)});
     }
+  finishModelWithoutParallax(model, intrinsics, "still");
+  return model;
+}
+
+void finishModelWithoutParallax(TexturedModel& model, const CameraIntrinsics& intrinsics, const std::string& camera_motion) {
   model.fans = buildTriangleFans(model.triangles, model.vertices.size());
   model.colour_ratios.assign(model.vertices.size(), ColourRatio(1, 1, 1));
   model.scene_up = Eigen::Vector3d(0, -1, 0);
   model.metadata.scale_convention = "median-depth";
   model.metadata.calibration = intrinsics;
-  model.metadata.camera_motion = "still";
-  return model;
+  model.metadata.camera_motion = camera_motion;
 }
 
 }  // namespace diminish

@@ -71,6 +71,10 @@ class StillCameraMonitor {
 // metadata.camera_motion is "still". Throws std::invalid_argument on no frames or mixed sizes.
 TexturedModel buildStillModel(const std::vector<cv::Mat>& frames, const CameraIntrinsics& intrinsics,
                               int64_t timestamp_ns);
+// What the models of cameras without parallax (still, and rotation_sweep.h's) share once their
+// keyframes, vertices and triangles are in: the fans, unit colour ratios, scene up -y, median-depth
+// scale, the calibration and `camera_motion`.
+void finishModelWithoutParallax(TexturedModel& model, const CameraIntrinsics& intrinsics, const std::string& camera_motion);
 
 // How far the picture of a still camera's model has moved at `pose` (a knock): the mean distance,
 // in pixels of the pinhole `view`, between five points of the image (its centre and the centres of

@@ -8,16 +8,11 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "algo/core/numbers.h"
+
 namespace diminish {
 
 namespace {
-
-double median(std::vector<double>& values) {
-  if (values.empty()) return 0;
-  const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
-  std::nth_element(values.begin(), mid, values.end());
-  return *mid;
-}
 
 // What "near the plane" is measured against: how far the vertices spread around their median
 // point. (Not the camera distance: an object filmed from close by, such as templeRing's temple,
@@ -30,11 +25,11 @@ double sceneScale(const TexturedModel& model) {
   for (int axis = 0; axis < 3; ++axis) {
     values.clear();
     for (size_t i = 0; i < n; i += step) values.push_back(model.vertices[i][axis]);
-    centre[axis] = median(values);
+    centre[axis] = medianInPlace(values);
   }
   values.clear();
   for (size_t i = 0; i < n; i += step) values.push_back((model.vertices[i].cast<double>() - centre).norm());
-  return median(values);
+  return medianInPlace(values);
 }
 
 struct Plane {

@@ -11,6 +11,7 @@
 
 #include "algo/capture/capture_session.h"
 #include "algo/capture/offline_build.h"
+#include "algo/core/numbers.h"
 #include "algo/eval/trajectory.h"
 #include "hal/camera/datasets/readers.h"
 #include "tools/diminish/commands.h"
@@ -30,14 +31,6 @@ struct Row {
   std::string bootstrap = "-", keyframes = "-", vertices = "-", coverage = "-", error = "-", ate = "-", ba = "-",
               cost = "-";
 };
-
-std::string fixed(double v, int digits = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(digits);
-  s << v;
-  return s.str();
-}
 
 struct LiveSequence {
   std::vector<cv::Mat> frames;
@@ -105,13 +98,13 @@ Row liveRow(const std::string& name, const LiveSequence& seq, const CaptureOptio
                   std::to_string(seq.frames.size()) + " tracked)";
   row.vertices = std::to_string(grown.vertices) + " / " + std::to_string(plain.vertices);
   row.coverage = fixed(100 * grown.coverage, 0) + "% / " + fixed(100 * plain.coverage, 0) + "%";
-  row.error = fixed(grown.median_error);
-  if (!seq.reference.empty()) row.ate = fixed(grown.ate, 4) + " (" + fixed(100 * grown.ate_relative) + "%)";
-  row.ba = fixed(grown.ba_before) + " -> " + fixed(grown.ba_after);
+  row.error = fixed(grown.median_error, 2);
+  if (!seq.reference.empty()) row.ate = fixed(grown.ate, 4) + " (" + fixed(100 * grown.ate_relative, 2) + "%)";
+  row.ba = fixed(grown.ba_before, 2) + " -> " + fixed(grown.ba_after, 2);
   if (with_cost && !grown.tracking_ms.empty()) {
     std::vector<double> ms = grown.tracking_ms;
     std::sort(ms.begin(), ms.end());
-    row.cost = fixed(ms[ms.size() / 2]) + " / " + fixed(ms[std::min(ms.size() - 1, size_t(0.99 * ms.size()))]);
+    row.cost = fixed(ms[ms.size() / 2], 2) + " / " + fixed(ms[std::min(ms.size() - 1, size_t(0.99 * ms.size()))], 2);
   }
   return row;
 }
@@ -180,9 +173,9 @@ Row offlineRow(const std::string& name, const fs::path& folder, const CaptureOpt
   row.vertices = std::to_string(built.model.vertices.size());
   if (!errors.empty()) {
     std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
-    row.error = fixed(errors[errors.size() / 2]) + " held-out (" + std::to_string(errors.size()) + " pts)";
+    row.error = fixed(errors[errors.size() / 2], 2) + " held-out (" + std::to_string(errors.size()) + " pts)";
   }
-  row.ba = fixed(built.bundle.rms_before_px) + " -> " + fixed(built.bundle.rms_after_px);
+  row.ba = fixed(built.bundle.rms_before_px, 2) + " -> " + fixed(built.bundle.rms_after_px, 2);
   return row;
 }
 

@@ -14,6 +14,7 @@
 
 #include "algo/capture/capture_session.h"
 #include "algo/capture/offline_build.h"
+#include "algo/core/numbers.h"
 #include "algo/eval/trajectory.h"
 #include "algo/model/model_store.h"
 #include "config/option_mapping.h"
@@ -38,14 +39,6 @@ struct CaptureArgs {
 class Failed : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
-
-std::string fixed(double v, int digits = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(digits);
-  s << v;
-  return s.str();
-}
 
 hal::ReplaySourceOptions sourceOptions(const CaptureArgs& a) {
   hal::ReplaySourceOptions o;
@@ -142,7 +135,7 @@ void runOffline(const CaptureArgs& a, const CaptureOptions& options, json& stats
   std::cout << "capture: offline build of " << views.size() << " posed images: " << built.model.vertices.size()
             << " vertices, " << built.model.triangles.size() << " triangles, " << built.matches << " matches";
   if (built.bundle.ran)
-    std::cout << "; points refined, RMS " << fixed(built.bundle.rms_before_px) << " -> " << fixed(built.bundle.rms_after_px)
+    std::cout << "; points refined, RMS " << fixed(built.bundle.rms_before_px, 2) << " -> " << fixed(built.bundle.rms_after_px, 2)
               << " px";
   std::cout << "\ncapture: wrote " << a.output << "\n";
   stats["mode"] = "offline";
@@ -207,7 +200,7 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
       else
         std::cout << p.keyframes << " keyframes, " << p.vertices << " vertices, coverage "
                   << fixed(100 * p.coverage, 0) << "%, views span " << fixed(p.view_range_deg, 1) << " deg, error "
-                  << fixed(p.median_error_px) << " px" << (p.state == CaptureState::Lost ? " (" + p.message + ")" : "");
+                  << fixed(p.median_error_px, 2) << " px" << (p.state == CaptureState::Lost ? " (" + p.message + ")" : "");
       std::cout << "\n";
     }
   }
@@ -227,7 +220,7 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
   else
     std::cout << "capture: " << summary.message << "; bootstrap at frame " << session.bootstrapFrame() << ", "
               << session.trackedFrames() << " of " << frames << " frames tracked, median error (all tracked points) "
-              << fixed(session.medianErrorAllFrames()) << " px\n";
+              << fixed(session.medianErrorAllFrames(), 2) << " px\n";
   stats["mode"] = "live";
   stats["camera_motion"] = session.model().metadata.camera_motion;
   stats["frames"] = frames;
@@ -260,7 +253,7 @@ void runLive(const CaptureArgs& a, const CaptureOptions& options, json& stats) {
         ref.push_back(it->second);
       }
     const eval::TrajectoryError e = eval::absoluteTrajectoryError(est, ref);
-    std::cout << "capture: ATE " << fixed(e.ate_rmse, 4) << " (" << fixed(100 * e.relative) << "% of the "
+    std::cout << "capture: ATE " << fixed(e.ate_rmse, 4) << " (" << fixed(100 * e.relative, 2) << "% of the "
               << fixed(e.path_length, 3) << " path) over " << e.pairs << " frames, after similarity alignment\n";
     stats["ate_rmse"] = e.ate_rmse;
     stats["ate_relative"] = e.relative;
