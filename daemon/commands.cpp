@@ -1,5 +1,6 @@
 // The handlers of the command table (command_table.h): the socket, diminishctl and the buttons
 // all end up here, one implementation of each command.
+#include <cmath>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
@@ -37,6 +38,15 @@ void writeImage(const fs::path& path, const cv::Mat& image) {
   const fs::path temporary = path.string() + ".partial.png";
   if (!cv::imwrite(temporary.string(), image)) throw std::runtime_error("cannot write " + temporary.string());
   if (const Result<void> replaced = replaceWithTemporary(temporary, path); !replaced) throw std::runtime_error(replaced.error());
+}
+
+// A pixel coordinate of roi.region: any JSON number, but one far beyond any picture is refused
+// here (a double that does not fit a float would be undefined behaviour to convert).
+float regionCoordinate(const json& value) {
+  constexpr double kReach = 1e6;
+  const double v = value.get<double>();
+  if (!(std::abs(v) <= kReach)) throw std::invalid_argument("pixel coordinates must lie within 1e6 of the picture");
+  return float(v);
 }
 
 }  // namespace
@@ -163,7 +173,7 @@ void Daemon::placeRegion(const json& r, Reply reply) {
     for (const json& point : polygon) {
       if (!point.is_array() || point.size() != 2 || !point[0].is_number() || !point[1].is_number())
         throw std::invalid_argument("each point of 'polygon' must be [x, y] (pixels of the output)");
-      outline.emplace_back(point[0].get<float>(), point[1].get<float>());
+      outline.emplace_back(regionCoordinate(point[0]), regionCoordinate(point[1]));
     }
   } else {
     const json& e = r["ellipse"];
@@ -171,7 +181,7 @@ void Daemon::placeRegion(const json& r, Reply reply) {
       if (!e.is_object() || !e.contains(key) || !e[key].is_array() || e[key].size() != 2 || !e[key][0].is_number() ||
           !e[key][1].is_number())
         throw std::invalid_argument(std::string("'ellipse' needs '") + key + "': [x, y] (pixels of the output)");
-      return cv::Point2f(e[key][0].get<float>(), e[key][1].get<float>());
+      return cv::Point2f(regionCoordinate(e[key][0]), regionCoordinate(e[key][1]));
     };
     const cv::Point2f centre = pair("centre"), radii = pair("radii");
     if (e.contains("angle_deg") && !e["angle_deg"].is_number()) throw std::invalid_argument("'angle_deg' must be a number");
