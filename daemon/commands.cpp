@@ -40,9 +40,9 @@ void writeImage(const fs::path& path, const cv::Mat& image) {
   if (const Result<void> replaced = replaceWithTemporary(temporary, path); !replaced) throw std::runtime_error(replaced.error());
 }
 
-// A pixel coordinate of roi.region: any JSON number, but one far beyond any picture is refused
+// A pixel coordinate of roi.place or roi.region: any JSON number, but one far beyond any picture is refused
 // here (a double that does not fit a float would be undefined behaviour to convert).
-float regionCoordinate(const json& value) {
+float pixelCoordinate(const json& value) {
   constexpr double kReach = 1e6;
   const double v = value.get<double>();
   if (!(std::abs(v) <= kReach)) throw std::invalid_argument("pixel coordinates must lie within 1e6 of the picture");
@@ -99,7 +99,7 @@ void Daemon::dispatch(Command command, const json& r, Reply reply, uint64_t clie
       const double radius = number(r, "radius_px", settings_.daemon.roi_radius_px);
       const double height = number(r, "height_px", settings_.daemon.roi_height_px);
       if (radius <= 0 || height <= 0) throw std::invalid_argument("radius_px and height_px must be positive");
-      return placeRoi({float(number(r, "x", 0)), float(number(r, "y", 0))}, radius, height, flag(r, "append", false), reply);
+      return placeRoi({pixelCoordinate(r["x"]), pixelCoordinate(r["y"])}, radius, height, flag(r, "append", false), reply);
     }
     case Command::RoiRegion: return placeRegion(r, reply);
     case Command::RoiSet: return setRoisFromRequest(r, reply);
@@ -173,7 +173,7 @@ void Daemon::placeRegion(const json& r, Reply reply) {
     for (const json& point : polygon) {
       if (!point.is_array() || point.size() != 2 || !point[0].is_number() || !point[1].is_number())
         throw std::invalid_argument("each point of 'polygon' must be [x, y] (pixels of the output)");
-      outline.emplace_back(regionCoordinate(point[0]), regionCoordinate(point[1]));
+      outline.emplace_back(pixelCoordinate(point[0]), pixelCoordinate(point[1]));
     }
   } else {
     const json& e = r["ellipse"];
@@ -181,7 +181,7 @@ void Daemon::placeRegion(const json& r, Reply reply) {
       if (!e.is_object() || !e.contains(key) || !e[key].is_array() || e[key].size() != 2 || !e[key][0].is_number() ||
           !e[key][1].is_number())
         throw std::invalid_argument(std::string("'ellipse' needs '") + key + "': [x, y] (pixels of the output)");
-      return cv::Point2f(regionCoordinate(e[key][0]), regionCoordinate(e[key][1]));
+      return cv::Point2f(pixelCoordinate(e[key][0]), pixelCoordinate(e[key][1]));
     };
     const cv::Point2f centre = pair("centre"), radii = pair("radii");
     if (e.contains("angle_deg") && !e["angle_deg"].is_number()) throw std::invalid_argument("'angle_deg' must be a number");

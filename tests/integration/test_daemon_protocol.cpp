@@ -89,6 +89,7 @@ TEST(DaemonProtocol, BadRequestsGetErrorsAndNeverHurtOtherClients) {
   expectError(R"({"id":25,"cmd":"roi.region","ellipse":{"centre":[100,100],"radii":[-5,9]}})", 25, "finite and positive");
   expectError(R"({"id":26,"cmd":"roi.region","polygon":[[1,2],[30,4],[5,60]]})", 26, "no model");
   expectError(R"({"id":27,"cmd":"roi.region","polygon":[[1,2],[1e300,4],[5,60]]})", 27, "within 1e6");
+  expectError(R"({"id":29,"cmd":"roi.place","x":1e300,"y":1})", 29, "within 1e6");
   expectError(R"({"id":28,"cmd":"roi.region","ellipse":{"centre":[100,100],"radii":[1e300,9]}})", 28, "within 1e6");
   // The same connection still works after all that.
   ASSERT_TRUE(bad.sendRaw(R"({"id":14,"cmd":"config.get","key":"daemon.max_clients"})" "\n"));
