@@ -49,6 +49,13 @@ float pixelCoordinate(const json& value) {
   return float(v);
 }
 
+// [x, y] in pixels of the output; `what` names it in the error.
+cv::Point2f pixelPair(const json& value, const std::string& what) {
+  if (!value.is_array() || value.size() != 2 || !value[0].is_number() || !value[1].is_number())
+    throw std::invalid_argument(what + " must be [x, y] (pixels of the output)");
+  return {pixelCoordinate(value[0]), pixelCoordinate(value[1])};
+}
+
 }  // namespace
 
 // ---- requests ----
@@ -170,21 +177,13 @@ void Daemon::placeRegion(const json& r, Reply reply) {
     const json& polygon = r["polygon"];
     if (!polygon.is_array() || polygon.size() < 3 || polygon.size() > kMaxRoiOutlinePoints)
       throw std::invalid_argument("'polygon' must be an array of 3 to " + std::to_string(kMaxRoiOutlinePoints) + " points [x, y]");
-    for (const json& point : polygon) {
-      if (!point.is_array() || point.size() != 2 || !point[0].is_number() || !point[1].is_number())
-        throw std::invalid_argument("each point of 'polygon' must be [x, y] (pixels of the output)");
-      outline.emplace_back(pixelCoordinate(point[0]), pixelCoordinate(point[1]));
-    }
+    for (const json& point : polygon) outline.push_back(pixelPair(point, "each point of 'polygon'"));
   } else {
     const json& e = r["ellipse"];
-    const auto pair = [&e](const char* key) {
-      if (!e.is_object() || !e.contains(key) || !e[key].is_array() || e[key].size() != 2 || !e[key][0].is_number() ||
-          !e[key][1].is_number())
-        throw std::invalid_argument(std::string("'ellipse' needs '") + key + "': [x, y] (pixels of the output)");
-      return cv::Point2f(pixelCoordinate(e[key][0]), pixelCoordinate(e[key][1]));
-    };
-    const cv::Point2f centre = pair("centre"), radii = pair("radii");
+    if (!e.is_object() || !e.contains("centre") || !e.contains("radii"))
+      throw std::invalid_argument("'ellipse' needs 'centre' and 'radii' ([x, y], pixels of the output)");
     if (e.contains("angle_deg") && !e["angle_deg"].is_number()) throw std::invalid_argument("'angle_deg' must be a number");
+    const cv::Point2f centre = pixelPair(e["centre"], "'centre'"), radii = pixelPair(e["radii"], "'radii'");
     outline = ellipseOutline(centre, {radii.x, radii.y}, e.value("angle_deg", 0.0));
   }
   placeRoi([outline](const DiminishPipeline& pipeline) { return pipeline.placeRegion(outline); }, flag(r, "append", false), reply);

@@ -12,6 +12,8 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/core/numbers.h"
+
 namespace diminish {
 
 namespace {
@@ -187,16 +189,6 @@ bool rasterizeRegion(const Roi& roi, const WorldToCamera& pose, const CameraIntr
   return true;
 }
 
-double polygonArea(const std::vector<cv::Point2f>& polygon) {
-  double twice = 0;
-  for (size_t i = 0; i < polygon.size(); ++i) {
-    const cv::Point2f& a = polygon[i];
-    const cv::Point2f& b = polygon[(i + 1) % polygon.size()];
-    twice += double(a.x) * b.y - double(b.x) * a.y;
-  }
-  return std::abs(twice) / 2;
-}
-
 }  // namespace
 
 std::optional<Roi> placeRoiAtPixel(cv::Point2f pixel, const cv::Mat& depth, const CameraIntrinsics& view,
@@ -233,7 +225,7 @@ std::optional<Roi> placeRegionRoi(const std::vector<cv::Point2f>& outline, const
     if (!std::isfinite(p.x) || !std::isfinite(p.y)) throw std::invalid_argument("an image region's points must be finite");
     inside.emplace_back(std::clamp(p.x, 0.f, float(view.width - 1)), std::clamp(p.y, 0.f, float(view.height - 1)));
   }
-  if (polygonArea(inside) < 1) throw std::invalid_argument("the image region encloses no area inside the picture");
+  if (cv::contourArea(inside) < 1) throw std::invalid_argument("the image region encloses no area inside the picture");
 
   std::vector<std::optional<SurfacePoint>> surface;
   std::vector<double> depths;
@@ -242,8 +234,7 @@ std::optional<Roi> placeRegionRoi(const std::vector<cv::Point2f>& outline, const
     if (surface.back()) depths.push_back(surface.back()->z);
   }
   if (depths.empty()) return std::nullopt;
-  std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
-  const double median_depth = depths[depths.size() / 2];
+  const double median_depth = medianInPlace(depths);
   const CameraToWorld to_world = pose.inverse();
   Roi roi;
   for (size_t i = 0; i < inside.size(); ++i)
@@ -294,16 +285,7 @@ std::string regionAdjustmentError(const RoiAdjustment& adjustment) {
 }
 
 std::string roiValidationError(const Roi& roi) {
-  if (roi.isRegion()) {
-    if (roi.outline.size() < 3 || roi.outline.size() > kMaxRoiOutlinePoints)
-      return "an image region's outline has " + std::to_string(roi.outline.size()) + " points (3 to " +
-             std::to_string(kMaxRoiOutlinePoints) + ")";
-    for (const Eigen::Vector3d& p : roi.outline)
-      if (!p.allFinite()) return "an image region's outline point is not finite";
-    for (const Eigen::Vector3d& p : roi.outline)
-      if (p != roi.outline.front()) return {};
-    return "an image region's outline points are all the same";
-  }
+  if (roi.isRegion()) return roiOutlineError(roi.outline);
   if (!roi.base_centre.allFinite()) return "the base centre is not finite";
   if (!roi.axis.allFinite()) return "the axis is not finite";
   if (std::abs(roi.axis.norm() - 1.0) > 1e-6) return "the axis is not a unit vector (length " + std::to_string(roi.axis.norm()) + ")";

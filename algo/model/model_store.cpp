@@ -392,11 +392,8 @@ std::string metadataProblem(const ModelMetadata& metadata) {
 
 std::string roiProblem(const Roi& roi) {
   if (roi.isRegion()) {
-    if (roi.outline.size() < 3 || roi.outline.size() > kMaxRoiOutlinePoints)
-      return "has an outline of " + std::to_string(roi.outline.size()) + " points (3 to " + std::to_string(kMaxRoiOutlinePoints) + ")";
-    for (const Eigen::Vector3d& p : roi.outline)
-      if (!p.allFinite()) return "has an outline point that is not finite";
-    return "";
+    const std::string why = roiOutlineError(roi.outline);
+    return why.empty() ? why : "is an image region, and " + why;
   }
   if (!roi.base_centre.allFinite() || !roi.axis.allFinite() || !std::isfinite(roi.radius) || !std::isfinite(roi.height))
     return "is not finite";
@@ -1034,7 +1031,8 @@ void ModelStore::writeRois(const std::vector<Roi>& rois) {
       insert.bind(8, 0.0);
       insert.bind(9, 0.0);
       outline.resize(roi.outline.size() * 3 * sizeof(double));
-      for (size_t i = 0; i < roi.outline.size(); ++i) std::memcpy(outline.data() + i * 3 * sizeof(double), roi.outline[i].data(), 3 * sizeof(double));
+      for (size_t p = 0; p < roi.outline.size(); ++p)
+        std::memcpy(outline.data() + p * 3 * sizeof(double), roi.outline[p].data(), 3 * sizeof(double));
       insert.bindBlob(10, outline);
     } else {
       const Eigen::Vector3d axis = roi.axis.normalized();

@@ -89,6 +89,19 @@ struct Roi {
 };
 constexpr size_t kMaxRoiOutlinePoints = 256;
 
+// Empty when `outline` can be an image region's: 3 to kMaxRoiOutlinePoints finite points, not all
+// the same; else why not ("the outline has 2 points (3 to 256)"). The store and the ROI checks
+// of algo/diminish/roi.h share it.
+inline std::string roiOutlineError(const std::vector<Eigen::Vector3d>& outline) {
+  if (outline.size() < 3 || outline.size() > kMaxRoiOutlinePoints)
+    return "the outline has " + std::to_string(outline.size()) + " points (3 to " + std::to_string(kMaxRoiOutlinePoints) + ")";
+  for (const Eigen::Vector3d& p : outline)
+    if (!p.allFinite()) return "an outline point is not finite";
+  for (const Eigen::Vector3d& p : outline)
+    if (p != outline.front()) return {};
+  return "the outline's points are all the same";
+}
+
 struct TexturedModel {
   ModelMetadata metadata;
   std::vector<Keyframe> keyframes;

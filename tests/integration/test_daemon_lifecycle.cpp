@@ -45,6 +45,32 @@ double maskedPsnr(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
   return 10 * std::log10(255.0 * 255.0 / std::max(sum / double(count), 1e-12));
 }
 
+// A snapshot scored inside the pasted box (diminish_occluded_sequence's OUT folder `occluded`)
+// against the untouched frame; `first` is the recording's index of the replay's frame 0.
+struct SnapshotScore {
+  std::string frame;  // "000016.png"
+  bool read = false;  // every image was there
+  int box_pixels = 0;
+  cv::Mat mask;       // the box in that frame
+  double output_db = NAN, input_db = NAN;
+};
+SnapshotScore scoreSnapshot(const CtlResult& shot, const std::string& occluded, int64_t first) {
+  SnapshotScore score;
+  char name[32];
+  std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(first + shot.data["source_index"].get<int64_t>()));
+  score.frame = name;
+  const cv::Mat output = cv::imread(shot.data["output"].get<std::string>(), cv::IMREAD_UNCHANGED);
+  const cv::Mat input = cv::imread(shot.data["input"].get<std::string>(), cv::IMREAD_UNCHANGED);
+  const cv::Mat untouched = cv::imread(occluded + "/untouched/" + name, cv::IMREAD_GRAYSCALE);
+  score.mask = cv::imread(occluded + "/mask/" + name, cv::IMREAD_GRAYSCALE);
+  score.read = !(output.empty() || input.empty() || untouched.empty() || score.mask.empty());
+  if (!score.read) return score;
+  score.box_pixels = cv::countNonZero(score.mask);
+  score.output_db = maskedPsnr(output, untouched, score.mask);
+  score.input_db = maskedPsnr(input, untouched, score.mask);
+  return score;
+}
+
 std::vector<std::string> daemonSettings(const TempDir& dir, const std::string& source, const std::string& range) {
   return {"store.state_dir=\"" + dir.path() + "/state\"", "daemon.socket=\"" + dir.path() + "/ctl.sock\"",
           "daemon.source=\"" + source + "\"",               "daemon.intrinsics=\"" + kIntrinsics + "\"",
@@ -130,18 +156,13 @@ TEST(DaemonLifecycle, CaptureSaveRestartDiminishSnapshot) {
     const CtlResult shot = ctl(socket, "snapshot last");
     ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
     EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;
-    char name[32];
-    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(56 + shot.data["source_index"].get<int64_t>()));
-    const cv::Mat output = cv::imread(shot.data["output"].get<std::string>(), cv::IMREAD_UNCHANGED);
-    const cv::Mat input = cv::imread(shot.data["input"].get<std::string>(), cv::IMREAD_UNCHANGED);
-    const cv::Mat untouched = cv::imread(occluded + "/untouched/" + name, cv::IMREAD_GRAYSCALE);
-    const cv::Mat mask = cv::imread(occluded + "/mask/" + name, cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(output.empty() || input.empty() || untouched.empty() || mask.empty()) << name;
-    ASSERT_GT(cv::countNonZero(mask), 500) << "the box should cover part of frame " << name;
-    const double restored = maskedPsnr(output, untouched, mask), with_box = maskedPsnr(input, untouched, mask);
-    std::cout << "inside the box, frame " << name << ": output " << restored << " dB, input with the box " << with_box << " dB\n";
-    EXPECT_GT(restored, 18.0);
-    EXPECT_GT(restored, with_box + 6.0);
+    const SnapshotScore score = scoreSnapshot(shot, occluded, 56);
+    ASSERT_TRUE(score.read) << score.frame;
+    ASSERT_GT(score.box_pixels, 500) << "the box should cover part of frame " << score.frame;
+    std::cout << "inside the box, frame " << score.frame << ": output " << score.output_db << " dB, input with the box "
+              << score.input_db << " dB\n";
+    EXPECT_GT(score.output_db, 18.0);
+    EXPECT_GT(score.output_db, score.input_db + 6.0);
     // An ROI placed by pixel, through the last frame's depth.
     const CtlResult place = ctl(socket, "roi place 200 150 --append");
     EXPECT_EQ(place.rc, 0) << context(daemon, place);
@@ -243,24 +264,18 @@ TEST(DaemonLifecycle, AStillCameraIsCapturedSavedAndDiminished) {
     const CtlResult shot = ctl(socket, "snapshot last");
     ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
     EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;
-    char name[32];
-    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(12 + shot.data["source_index"].get<int64_t>()));
-    const cv::Mat output = cv::imread(shot.data["output"].get<std::string>(), cv::IMREAD_UNCHANGED);
-    const cv::Mat input = cv::imread(shot.data["input"].get<std::string>(), cv::IMREAD_UNCHANGED);
-    const cv::Mat untouched = cv::imread(occluded + "/untouched/" + name, cv::IMREAD_GRAYSCALE);
-    const cv::Mat mask = cv::imread(occluded + "/mask/" + name, cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(output.empty() || input.empty() || untouched.empty() || mask.empty()) << name;
-    ASSERT_GT(cv::countNonZero(mask), 500) << "the box should cover part of frame " << name;
-    const double restored = maskedPsnr(output, untouched, mask), with_box = maskedPsnr(input, untouched, mask);
-    std::cout << "still camera, inside the box, frame " << name << ": output " << restored << " dB, input with the box "
-              << with_box << " dB\n";
-    EXPECT_GT(restored, 25.0);
-    EXPECT_GT(restored, with_box + 10.0);
+    const SnapshotScore score = scoreSnapshot(shot, occluded, 12);
+    ASSERT_TRUE(score.read) << score.frame;
+    ASSERT_GT(score.box_pixels, 500) << "the box should cover part of frame " << score.frame;
+    std::cout << "still camera, inside the box, frame " << score.frame << ": output " << score.output_db
+              << " dB, input with the box " << score.input_db << " dB\n";
+    EXPECT_GT(score.output_db, 25.0);
+    EXPECT_GT(score.output_db, score.input_db + 10.0);
 
     // The same box marked as an installer of a fixed camera would: an ellipse drawn around it on
     // the picture (roi.region, placed through the last frame's depth), then the frames replayed.
     cv::Mat points;
-    cv::findNonZero(mask, points);
+    cv::findNonZero(score.mask, points);
     const cv::Rect box = cv::boundingRect(points);
     const json ellipse = {{"centre", {box.x + box.width / 2.0, box.y + box.height / 2.0}},
                           {"radii", {box.width / std::sqrt(2.0) + 6, box.height / std::sqrt(2.0) + 6}}};
@@ -284,14 +299,12 @@ TEST(DaemonLifecycle, AStillCameraIsCapturedSavedAndDiminished) {
     const CtlResult shot2 = ctl(socket, "snapshot region");
     ASSERT_EQ(shot2.rc, 0) << context(daemon, shot2);
     EXPECT_TRUE(shot2.data["diminished"].get<bool>()) << shot2.output;
-    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(12 + shot2.data["source_index"].get<int64_t>()));
-    const cv::Mat output2 = cv::imread(shot2.data["output"].get<std::string>(), cv::IMREAD_UNCHANGED);
-    const cv::Mat untouched2 = cv::imread(occluded + "/untouched/" + name, cv::IMREAD_GRAYSCALE);
-    const cv::Mat mask2 = cv::imread(occluded + "/mask/" + name, cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(output2.empty() || untouched2.empty() || mask2.empty()) << name;
-    const double restored2 = maskedPsnr(output2, untouched2, mask2);
-    std::cout << "still camera, ellipse drawn around the box, frame " << name << ": output " << restored2 << " dB\n";
-    EXPECT_GT(restored2, 25.0);
+    const SnapshotScore region_score = scoreSnapshot(shot2, occluded, 12);
+    ASSERT_TRUE(region_score.read) << region_score.frame;
+    std::cout << "still camera, ellipse drawn around the box, frame " << region_score.frame << ": output "
+              << region_score.output_db << " dB, input with the box " << region_score.input_db << " dB\n";
+    EXPECT_GT(region_score.output_db, 25.0);
+    EXPECT_GT(region_score.output_db, region_score.input_db + 10.0);
     EXPECT_EQ(daemon.terminate(), 0) << daemon.log();
   }
 }

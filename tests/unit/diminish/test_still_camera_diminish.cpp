@@ -29,6 +29,13 @@ namespace {
 constexpr int kCaptureEnd = 12, kHeldEnd = 17;
 const cv::Rect kPatch(170, 110, 60, 56);  // in the recorded frame
 
+// The ellipse an installer would draw around the patch: the one through its corners, 4 px wider.
+std::vector<cv::Point2f> ellipseAroundPatch() {
+  const cv::Point2f centre(kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height / 2.0f);
+  const cv::Size2f radii(float(kPatch.width / std::sqrt(2.0) + 4), float(kPatch.height / std::sqrt(2.0) + 4));
+  return ellipseOutline(centre, radii, 0);
+}
+
 struct Scores {
   eval::RestorationScore diminished, telea;
   size_t lost = 0, diminished_frames = 0;
@@ -57,7 +64,7 @@ class StillCameraDiminish : public ::testing::Test {
   }
 
   struct Held {
-    cv::Point2d shift;           // frames moved by this many pixels: a knocked camera
+    cv::Point2d shift = {};      // frames moved by this many pixels: a knocked camera
     double gain = 1;             // each lit with it (1: unchanged)
     bool ellipse = false;        // the ROI drawn as an ellipse around the patch, not a cylinder at its foot
     bool knock_after_roi = false;  // the first frame (the ROI's) as mounted, the rest knocked, the patch with the scene
@@ -95,13 +102,13 @@ class StillCameraDiminish : public ::testing::Test {
       if (r.diminished) ++s.diminished_frames;
       if (pipeline.rois().empty() && r.pose) {
         // The ROI as an installer places it: a click at the patch's foot on the preview, or an
-        // ellipse drawn around it (the one through the patch's corners, a few pixels wider).
+        // ellipse drawn around it.
         const cv::Point2f foot(kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height + 4.0f);
-        const cv::Point2f centre(kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height / 2.0f);
-        const cv::Size2f radii(float(kPatch.width / std::sqrt(2.0) + 4), float(kPatch.height / std::sqrt(2.0) + 4));
-        const std::optional<Roi> roi = held.ellipse ? pipeline.placeRegion(ellipseOutline(centre, radii, 0))
+        const std::optional<Roi> roi = held.ellipse ? pipeline.placeRegion(ellipseAroundPatch())
                                                     : pipeline.placeRoi(foot, kPatch.width / 2.0 + 8, kPatch.height + 14);
-        if (held.ellipse) EXPECT_TRUE(roi && roi->isRegion());
+        if (held.ellipse) {
+          EXPECT_TRUE(roi && roi->isRegion());
+        }
         if (roi) pipeline.setRois({*roi});
         continue;  // this frame was drawn before the ROI existed
       }
@@ -177,7 +184,6 @@ TEST_F(StillCameraDiminish, AChangedSceneAroundTheRegionIsAStaleModel) {
   DiminishOptions options;
   options.stale_frames = 4;
   DiminishPipeline pipeline(model_, video_.intrinsics, options, RenderSettings{});
-  const CameraIntrinsics view = video_.intrinsics.withoutDistortion();
   cv::Mat out;
   std::vector<DiminishState> states;
   constexpr int kFrames = 30, kChangeBegin = 10, kChangeEnd = 20;
@@ -197,14 +203,15 @@ TEST_F(StillCameraDiminish, AChangedSceneAroundTheRegionIsAStaleModel) {
     const DiminishFrameResult r = pipeline.process(f, out);
     ASSERT_TRUE(r.pose) << "frame " << i;
     if (pipeline.rois().empty()) {
-      const cv::Size2f radii(float(kPatch.width / std::sqrt(2.0) + 4), float(kPatch.height / std::sqrt(2.0) + 4));
-      const auto roi = pipeline.placeRegion(ellipseOutline({kPatch.x + kPatch.width / 2.0f, kPatch.y + kPatch.height / 2.0f}, radii, 0));
+      const auto roi = pipeline.placeRegion(ellipseAroundPatch());
       ASSERT_TRUE(roi);
       pipeline.setRois({*roi});
       continue;
     }
     states.push_back(r.state);
-    if (r.state == DiminishState::StaleModel) EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0) << "frame " << i;
+    if (r.state == DiminishState::StaleModel) {
+      EXPECT_EQ(cv::norm(out, pipeline.undistorted(), cv::NORM_INF), 0) << "frame " << i;
+    }
   }
   // states[k] is frame k + 1.
   const auto stale_at = std::find(states.begin(), states.end(), DiminishState::StaleModel);
@@ -363,7 +370,9 @@ TEST(SyntheticStillCamera, AKnockIsTrackedWithin0_2Degrees) {
     std::printf("still camera knocked %.2f deg: tracked within %.3f deg, picture moved %.2f px\n", knock, error, shift);
     EXPECT_LE(error, 0.2) << "knock " << j;
     // Tracked (not relocalized) as a rotation about the model's one centre.
-    if (!r.relocalized) EXPECT_LT((r.pose->cameraCentre() - centre).norm(), 1e-9) << "knock " << j;
+    if (!r.relocalized) {
+      EXPECT_LT((r.pose->cameraCentre() - centre).norm(), 1e-9) << "knock " << j;
+    }
     EXPECT_NEAR(shift, camera.fx * std::tan(knock * M_PI / 180), 1.0) << "knock " << j;
   }
 }
