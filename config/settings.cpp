@@ -234,6 +234,8 @@ const std::vector<Option>& options() {
                 [](Settings& s) -> double& { return s.capture.min_rotation_sweep_deg; }),
       realOption("capture.rotation_keyframe_deg", "Rotation only: a keyframe every this many degrees of turn", 0.5, 90,
                 [](Settings& s) -> double& { return s.capture.rotation_keyframe_deg; }),
+      flagOption("capture.zoom_lens", "Rotation only: the lens may zoom (a pan-tilt-zoom head); a turn and a zoom without parallax make a rotation-only model (off: moving towards a scene looks like a zoom too)",
+                [](Settings& s) -> bool& { return s.capture.zoom_lens; }),
       realOption("capture.rotation_max_residual_px", "Rotation only: median distance (pixels) of the corners from the best rotation beyond which the camera also translated", 0.05, 50,
                 [](Settings& s) -> double& { return s.capture.rotation_max_residual_px; }),
       intOption("capture.max_bootstrap_frames", "Bootstrap: frames one initial frame is given before retrying from a new one", 2, 10000,

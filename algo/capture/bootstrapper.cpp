@@ -109,17 +109,19 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
     return update;
   }
 
-  // A camera that only turned moves every corner by one rotation's homography, however far they
-  // moved: there is nothing to triangulate, and an essential matrix fitted to that would be a false
-  // bootstrap (a pan makes one of 19 keyframes with centres 0.01 apart). Real parallax leaves the
-  // corners several pixels off the best rotation by the time the triangulation angle is enough.
-  const double off_rotation = medianOffRotationPx(intrinsics_, first, second);
+  // A camera that only turned (or, with zoom_lens, zoomed) moves every corner by one rotation's
+  // (and zoom's) homography, however far they moved: there is nothing to triangulate, and an
+  // essential matrix fitted to that would be a false bootstrap (a pan makes one of 19 keyframes
+  // with centres 0.01 apart; a zoom 1.0 -> 1.3 one of 7). Real parallax leaves the corners several
+  // pixels off the best rotation (and zoom) by the time the triangulation angle is enough.
+  const double off_rotation = medianOffRotationPx(intrinsics_, first, second, options_.zoom_lens);
   if (off_rotation < options_.rotation_max_residual_px) {
-    update.message = "waiting: the camera only turned (the corners moved " + fixed(update.median_displacement_px, 1) +
-                     " px but stay within " + fixed(off_rotation, 2) + " px of a pure rotation)";
+    update.message = std::string("waiting: the camera only turned") + (options_.zoom_lens ? " or zoomed" : "") + " (the corners moved " + fixed(update.median_displacement_px, 1) +
+                     " px but stay within " + fixed(off_rotation, 2) + " px of a rotation" + (options_.zoom_lens ? " and zoom)" : ")");
     if (timed_out)
-      return fail(too_little_parallax("the camera only turned (corners " + fixed(off_rotation, 2) +
-                                      " px off a pure rotation)"),
+      return fail(too_little_parallax(std::string("the camera only turned") + (options_.zoom_lens ? " or zoomed" : "") +
+                                      " (corners " + fixed(off_rotation, 2) + " px off a rotation" +
+                                      (options_.zoom_lens ? " and zoom)" : ")")),
                   image, grey, index, timestamp_ns);
     return update;
   }

@@ -42,6 +42,11 @@ struct CaptureOptions {
   double min_rotation_sweep_deg = 5;    // turned this far without translating: a rotation-only model
   double rotation_keyframe_deg = 6;     // a keyframe every this many degrees of turn
   double rotation_max_residual_px = 1.5;  // corners further off the best rotation: it translated too
+  // The lens may zoom (a pan-tilt-zoom head): a rotation and a zoom without parallax is a
+  // rotation-only model with keyframes at their own focal lengths, and the bootstrap waits for
+  // more than a zoom. Off by default: moving towards a scene looks like a zoom for a while too
+  // (the ViSP cube's capture would bootstrap at frame 29 instead of 21).
+  bool zoom_lens = false;
 
   // ---- Mesh culling (3.2, beyond the paper) ----
   double min_triangle_angle_deg = 6;    // smallest interior angle (degenerate slivers)

@@ -42,6 +42,17 @@ WorldToCamera fromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
   return pose;
 }
 
+// ", zoomed 1.00-1.30x" when the keyframes' focal lengths differ, else nothing.
+std::string zoomWords(const RotationSweepTracker& sweep) {
+  if (sweep.zoomRange() < 1.01) return "";
+  double lowest = 1e9, highest = 0;
+  for (const RotationKeyframe& kf : sweep.keyframes()) {
+    lowest = std::min(lowest, kf.focal_scale);
+    highest = std::max(highest, kf.focal_scale);
+  }
+  return ", zoomed " + fixed(lowest, 2) + "-" + fixed(highest, 2) + "x";
+}
+
 }  // namespace
 
 const char* toString(CaptureState state) {
@@ -125,8 +136,8 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
       bootstrap_frame_ = progress.frame_index;
     } else if (rotation_.isSweep()) {
       progress.camera_motion = "rotation";
-      progress.message = "rotation only: turned " + fixed(rotation_.sweepDeg(), 1) + " deg, " +
-                         std::to_string(rotation_.keyframes().size()) +
+      progress.message = "rotation only: turned " + fixed(rotation_.sweepDeg(), 1) + " deg" + zoomWords(rotation_) +
+                         ", " + std::to_string(rotation_.keyframes().size()) +
                          " keyframes (turn over what is to be diminished, then stop the capture)";
     } else if (still_.isStill()) {
       progress.camera_motion = "still";
@@ -469,7 +480,8 @@ std::string CaptureSession::noModelReason() const {
   std::string nearest;
   if (!rotation_.broken() && rotation_.sweepDeg() > 0)
     nearest = "it was turning without moving: turn the camera at least " + fixed(options_.min_rotation_sweep_deg, 1) +
-              " deg for a rotation-only model";
+              " deg" + (options_.zoom_lens ? " (or zoom over " + fixed(RotationSweepTracker::kMinZoomRange, 2) + "x)" : std::string()) +
+              " for a rotation-only model";
   else if (still_.runFrames() * 2 >= options_.min_still_frames)
     nearest = "it was nearly a still camera: keep the camera fixed for " + std::to_string(options_.min_still_frames) +
               " frames";
@@ -491,8 +503,8 @@ CaptureSummary CaptureSession::finish() {
     summary.triangles = model_.triangles.size();
     summary.keyframes = model_.keyframes.size();
     summary.message = "rotation only: " + std::to_string(summary.keyframes) + " keyframes over " +
-                      fixed(rotation_.sweepDeg(), 1) + " deg on a sphere of " + std::to_string(summary.vertices) +
-                      " vertices";
+                      fixed(rotation_.sweepDeg(), 1) + " deg" + zoomWords(rotation_) + " on a sphere of " +
+                      std::to_string(summary.vertices) + " vertices";
     return summary;
   }
   if (model_.keyframes.empty()) {

@@ -6,6 +6,8 @@
 #include <random>
 #include <stdexcept>
 
+#include <opencv2/calib3d.hpp>
+
 #include "algo/capture/still_camera.h"
 #include "algo/core/numbers.h"
 
@@ -22,6 +24,7 @@ constexpr double kMinInlierFraction = 0.5;
 constexpr double kGridStepDeg = 2.5;       // the sphere's tessellation
 constexpr double kMaxElevationDeg = 80;    // the grid stops short of the poles
 constexpr double kSeenMargin = 0.15;       // a keyframe "sees" this far past its image
+constexpr double kKeyframeZoom = 1.1;      // a keyframe every 10% of zoom
 
 double rotationAngleDeg(const Eigen::Matrix3d& r) {
   return std::acos(std::clamp((r.trace() - 1) / 2, -1.0, 1.0)) / kDegree;
@@ -72,33 +75,81 @@ Eigen::Matrix3d fitRotationRansac(const std::vector<Eigen::Vector3d>& from, cons
 
 namespace {
 
-// The rotation that turns the rays of the pixels `first` into those of `second` (fitRotationRansac);
-// `off_px` gets each pair's distance from it (pixels at the mean focal length), `inliers` RANSAC's verdict.
-Eigen::Matrix3d fitPixelRotation(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
-                                 const std::vector<cv::Point2f>& second, unsigned seed, std::vector<double>& off_px,
-                                 std::vector<char>& inliers) {
-  const size_t n = std::min(first.size(), second.size());
-  std::vector<Eigen::Vector3d> from(n), to(n);
-  for (size_t i = 0; i < n; ++i) {
-    from[i] = rayOf(intrinsics, first[i]);
-    to[i] = rayOf(intrinsics, second[i]);
+// The zoom of a homography between two views of one centre: with pixels measured from the
+// principal point and divided by the first view's focal lengths, H = diag(s, s, 1) R up to scale,
+// so its first two rows are s times as long as its third. 0 when there is no homography.
+double zoomOfHomography(const CameraIntrinsics& k, const std::vector<cv::Point2f>& first,
+                        const std::vector<cv::Point2f>& second) {
+  if (first.size() < 8) return 0;
+  std::vector<cv::Point2f> a(first.size()), b(first.size());
+  for (size_t i = 0; i < first.size(); ++i) {
+    a[i] = {float((first[i].x - k.cx) / k.fx), float((first[i].y - k.cy) / k.fy)};
+    b[i] = {float((second[i].x - k.cx) / k.fx), float((second[i].y - k.cy) / k.fy)};
   }
-  const double focal = 0.5 * (intrinsics.fx + intrinsics.fy);
-  const Eigen::Matrix3d r = fitRotationRansac(from, to, kRansacPx / focal, inliers, seed);
-  off_px.resize(n);
-  for (size_t i = 0; i < n; ++i) off_px[i] = std::acos(std::clamp((r * from[i]).dot(to[i]), -1.0, 1.0)) * focal;
-  return r;
+  const cv::Mat h = cv::findHomography(a, b, cv::RANSAC, kRansacPx / k.fx);
+  if (h.empty()) return 0;
+  const auto row = [&](int r) { return std::hypot(h.at<double>(r, 0), h.at<double>(r, 1), h.at<double>(r, 2)); };
+  const double s = (row(0) + row(1)) / (2 * row(2));
+  return std::isfinite(s) ? s : 0;
 }
 
 }  // namespace
 
+RotationZoom fitPixelRotationZoom(const CameraIntrinsics& first_camera, const std::vector<cv::Point2f>& first,
+                                  const std::vector<cv::Point2f>& second, unsigned seed, std::vector<double>& off_px,
+                                  std::vector<char>& inliers, bool fit_zoom) {
+  const size_t n = std::min(first.size(), second.size());
+  const CameraIntrinsics& k = first_camera;
+  std::vector<Eigen::Vector3d> from(n), to(n);
+  for (size_t i = 0; i < n; ++i) from[i] = rayOf(k, first[i]);
+  const auto raysAtScale = [&](double s) {
+    const CameraIntrinsics zoomed = k.zoomed(s);
+    for (size_t i = 0; i < n; ++i) to[i] = rayOf(zoomed, second[i]);
+  };
+  RotationZoom fit;
+  const double from_homography = fit_zoom ? zoomOfHomography(k, first, second) : 0;
+  if (from_homography > 0.5 && from_homography < 2) fit.focal_scale = from_homography;
+  const double focal = 0.5 * (k.fx + k.fy);
+  raysAtScale(fit.focal_scale);
+  fit.rotation = fitRotationRansac(from, to, kRansacPx / (fit.focal_scale * focal), inliers, seed);
+
+  // Refine in turn on the inliers: the zoom that best scales the turned rays' image-plane offsets
+  // onto the second pixels' (least squares), then the rotation of the rays at that zoom.
+  const double half_diagonal = 0.5 * std::hypot(k.width, k.height);
+  std::vector<Eigen::Vector3d> in_from, in_to;
+  for (int round = 0; round < 4; ++round) {
+    double pq = 0, qq = 0;
+    for (size_t i = 0; i < n; ++i) {
+      if (!inliers[i]) continue;
+      const Eigen::Vector3d d = fit.rotation * from[i];
+      if (d.z() <= 1e-6) continue;
+      const double qx = d.x() / d.z(), qy = d.y() / d.z();
+      pq += (second[i].x - k.cx) / k.fx * qx + (second[i].y - k.cy) / k.fy * qy;
+      qq += qx * qx + qy * qy;
+    }
+    if (fit_zoom && qq > 0 && pq > 0) fit.focal_scale = pq / qq;
+    if (std::abs(fit.focal_scale - 1) * half_diagonal < 1.0) fit.focal_scale = 1;  // a fixed lens stays fixed
+    raysAtScale(fit.focal_scale);
+    in_from.clear();
+    in_to.clear();
+    for (size_t i = 0; i < n; ++i)
+      if (inliers[i]) in_from.push_back(from[i]), in_to.push_back(to[i]);
+    if (in_from.size() >= 2) fit.rotation = fitRotation(in_from, in_to);
+  }
+  const double second_focal = fit.focal_scale * focal;
+  off_px.resize(n);
+  for (size_t i = 0; i < n; ++i)
+    off_px[i] = std::acos(std::clamp((fit.rotation * from[i]).dot(to[i]), -1.0, 1.0)) * second_focal;
+  return fit;
+}
+
 double medianOffRotationPx(const CameraIntrinsics& intrinsics, const std::vector<cv::Point2f>& first,
-                           const std::vector<cv::Point2f>& second) {
+                           const std::vector<cv::Point2f>& second, bool fit_zoom) {
   const size_t n = std::min(first.size(), second.size());
   if (n < 2) return std::numeric_limits<double>::infinity();
   std::vector<double> off;
   std::vector<char> inliers;
-  fitPixelRotation(intrinsics, first, second, unsigned(n), off, inliers);
+  fitPixelRotationZoom(intrinsics, first, second, unsigned(n), off, inliers, fit_zoom);
   return medianInPlace(off);
 }
 
@@ -114,12 +165,14 @@ void RotationSweepTracker::addKeyframe(const cv::Mat& image, const cv::Mat& grey
   RotationKeyframe kf;
   kf.image = image.clone();
   kf.rotation = rotation_;
+  kf.focal_scale = focal_scale_;
   kf.timestamp_ns = timestamp_ns;
   const Eigen::Vector3d axis = rotation_.row(2).transpose();
   for (const RotationKeyframe& other : keyframes_)
     sweep_deg_ = std::max(sweep_deg_, std::acos(std::clamp(axis.dot(other.rotation.row(2).transpose()), -1.0, 1.0)) / kDegree);
   keyframes_.push_back(std::move(kf));
   keyframe_rotation_ = rotation_;
+  keyframe_focal_scale_ = focal_scale_;
   keyframe_pixels_.clear();
   detectHarrisCorners(grey, cv::Mat(), kSweepCorners, options_, keyframe_pixels_);
   current_ = keyframe_pixels_;
@@ -143,7 +196,8 @@ void RotationSweepTracker::feed(const cv::Mat& image, const cv::Mat& grey, const
 
   undistortToIdeal(intrinsics_, keyframe_pixels_, ideal_a_);
   undistortToIdeal(intrinsics_, current_, ideal_b_);
-  const Eigen::Matrix3d relative = fitPixelRotation(intrinsics_, ideal_a_, ideal_b_, unsigned(frames_), off_px_, inliers_);
+  const RotationZoom relative = fitPixelRotationZoom(intrinsics_.zoomed(keyframe_focal_scale_), ideal_a_, ideal_b_,
+                                                     unsigned(frames_), off_px_, inliers_, options_.zoom_lens);
   size_t agreeing = 0;
   for (size_t i = 0; i < kept; ++i)
     if (inliers_[i]) off_px_[agreeing++] = off_px_[i];
@@ -156,15 +210,27 @@ void RotationSweepTracker::feed(const cv::Mat& image, const cv::Mat& grey, const
     return breakSweep("the view did not move as a pure rotation (the corners are " + fixed(residual_px_, 2) +
                       " px off the best rotation, more than " + fixed(options_.rotation_max_residual_px, 2) +
                       "): the camera moved as well as turned");
-  rotation_ = relative * keyframe_rotation_;
-  if (rotationAngleDeg(relative) >= options_.rotation_keyframe_deg || kept * 2 < keyframe_corners_)
+  rotation_ = relative.rotation * keyframe_rotation_;
+  focal_scale_ = relative.focal_scale * keyframe_focal_scale_;
+  if (rotationAngleDeg(relative.rotation) >= options_.rotation_keyframe_deg ||
+      std::abs(std::log(relative.focal_scale)) >= std::log(kKeyframeZoom) || kept * 2 < keyframe_corners_)
     addKeyframe(image, grey, timestamp_ns);
+}
+
+double RotationSweepTracker::zoomRange() const {
+  double lowest = 1, highest = 1;
+  for (size_t i = 0; i < keyframes_.size(); ++i) {
+    lowest = i == 0 ? keyframes_[i].focal_scale : std::min(lowest, keyframes_[i].focal_scale);
+    highest = i == 0 ? keyframes_[i].focal_scale : std::max(highest, keyframes_[i].focal_scale);
+  }
+  return highest / lowest;
 }
 
 std::string RotationSweepTracker::notSweepReason() const {
   if (isSweep()) return "";
   if (broken_) return "not a rotation sweep: " + why_broken_;
-  return "turned " + fixed(sweep_deg_, 1) + " deg (a rotation-only model needs " + fixed(options_.min_rotation_sweep_deg, 1) + ")";
+  return "turned " + fixed(sweep_deg_, 1) + " deg (a rotation-only model needs " + fixed(options_.min_rotation_sweep_deg, 1) +
+         (options_.zoom_lens ? ", or a zoom over " + fixed(kMinZoomRange, 2) + "x)" : std::string(")"));
 }
 
 TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes, const CameraIntrinsics& intrinsics) {
@@ -173,19 +239,18 @@ TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes,
   for (size_t k = 0; k < keyframes.size(); ++k) {
     Keyframe kf;
     kf.id = int64_t(k);
-    kf.intrinsics = intrinsics;
+    kf.intrinsics = intrinsics.zoomed(keyframes[k].focal_scale);
     kf.pose = WorldToCamera::fromRt(keyframes[k].rotation, Eigen::Vector3d::Zero());
     kf.timestamp_ns = keyframes[k].timestamp_ns;
     kf.image = keyframes[k].image;
     model.keyframes.push_back(std::move(kf));
   }
-  const CameraIntrinsics view = intrinsics.withoutDistortion();
-  const double w = view.width, h = view.height;
+  const double w = intrinsics.width, h = intrinsics.height;
   const auto seen = [&](const Eigen::Vector3d& d) {
     for (const Keyframe& kf : model.keyframes) {
       const Eigen::Vector3d c = kf.pose.rotation * d;
       if (c.z() < 0.1) continue;
-      const Eigen::Vector2d p = view.project(c);
+      const Eigen::Vector2d p = kf.intrinsics.withoutDistortion().project(c);
       if (p.x() >= -kSeenMargin * w && p.x() <= (1 + kSeenMargin) * w && p.y() >= -kSeenMargin * h &&
           p.y() <= (1 + kSeenMargin) * h)
         return true;

@@ -103,6 +103,13 @@ CameraIntrinsics CameraIntrinsics::withoutDistortion() const {
   return c;
 }
 
+CameraIntrinsics CameraIntrinsics::zoomed(double focal_scale) const {
+  CameraIntrinsics c = *this;
+  c.fx = fx * focal_scale;
+  c.fy = fy * focal_scale;
+  return c;
+}
+
 ImageUndistorter::ImageUndistorter(const CameraIntrinsics& intrinsics)
     : input_(intrinsics), output_(intrinsics.withoutDistortion()) {
   if (input_.hasDistortion()) {

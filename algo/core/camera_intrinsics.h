@@ -40,6 +40,9 @@ struct CameraIntrinsics {
   CameraIntrinsics resized(int new_width, int new_height) const;
   // The same camera with distortion removed (what an undistorted image is seen through).
   CameraIntrinsics withoutDistortion() const;
+  // The same camera zoomed: both focal lengths times `focal_scale`, about the same principal point
+  // (a zoom lens; its distortion is taken as unchanged).
+  CameraIntrinsics zoomed(double focal_scale) const;
 
   bool operator==(const CameraIntrinsics&) const = default;
 };

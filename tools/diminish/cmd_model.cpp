@@ -1,4 +1,5 @@
 // diminish model info|verify|export|recover: look into, check and convert a T-3DM file.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -83,7 +84,10 @@ json modelInfo(const ModelStore& store) {
   const std::vector<KeyframeRecord> records = store.keyframeRecords();
   std::map<std::string, int> sizes, codecs;
   int64_t image_bytes = 0;
+  double lowest_focal = 0, highest_focal = 0;  // the keyframes' fx: they differ where the capture zoomed
   for (const KeyframeRecord& r : records) {
+    lowest_focal = lowest_focal == 0 ? r.intrinsics.fx : std::min(lowest_focal, r.intrinsics.fx);
+    highest_focal = std::max(highest_focal, r.intrinsics.fx);
     sizes[std::to_string(r.intrinsics.width) + "x" + std::to_string(r.intrinsics.height) +
           (r.image_channels == 1 ? " grey" : " colour")]++;
     codecs[r.image_codec]++;
@@ -115,6 +119,7 @@ json modelInfo(const ModelStore& store) {
   info["metres_per_unit"] = metadata.metres_per_unit;
   info["keyframes"] = records.size();
   info["image_sizes"] = sizes;
+  info["focal_lengths_px"] = records.empty() ? json(nullptr) : json::array({lowest_focal, highest_focal});
   info["image_codecs"] = codecs;
   info["image_bytes"] = image_bytes;
   if (!records.empty()) {
@@ -180,6 +185,13 @@ void printInfo(const json& info) {
                                                              : "parallax (a moving camera)");
   std::printf("keyframes       %zu\n", info["keyframes"].get<size_t>());
   std::printf("  image sizes   %s\n", counts(info["image_sizes"]).c_str());
+  if (const json& focal = info["focal_lengths_px"]; focal.is_array()) {
+    const double low = focal[0], high = focal[1];
+    if (high > low * 1.001)
+      std::printf("  focal lengths %.1f .. %.1f px (zoomed %.2fx during the capture)\n", low, high, high / low);
+    else
+      std::printf("  focal length  %.1f px\n", low);
+  }
   std::printf("  image codecs  %s\n", counts(info["image_codecs"]).c_str());
   std::printf("  image bytes   %lld\n", info["image_bytes"].get<long long>());
   if (info.contains("first_timestamp_ns"))

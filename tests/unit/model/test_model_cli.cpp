@@ -39,6 +39,18 @@ TEST_F(ModelCli, InfoPrintsMetadataAndCounts) {
   EXPECT_NE(result.output.find("64x48 colour x2, 64x48 grey x1"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("png x3"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("vertices        30"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("focal length  "), std::string::npos) << result.output;
+}
+
+TEST_F(ModelCli, InfoShowsTheZoomOfACaptureThatZoomed) {
+  const double fx = written_.keyframes[0].intrinsics.fx;
+  test::execSql(path_, "UPDATE keyframes SET fx = fx * 1.3, fy = fy * 1.3 WHERE id = 2");
+  const test::CommandResult result = diminish("model info " + test::quoted(path_));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_NE(result.output.find("(zoomed 1.30x during the capture)"), std::string::npos) << result.output;
+  const nlohmann::json info = nlohmann::json::parse(diminish("model info --json " + test::quoted(path_)).output);
+  EXPECT_DOUBLE_EQ(info["focal_lengths_px"][0].get<double>(), fx);
+  EXPECT_DOUBLE_EQ(info["focal_lengths_px"][1].get<double>(), fx * 1.3);
 }
 
 TEST_F(ModelCli, InfoJsonIsOneParseableObject) {
