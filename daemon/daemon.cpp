@@ -189,6 +189,7 @@ json Daemon::status() const {
                      {"frames_diminished", engine_->framesDiminished()}};
   if (mode_ == Mode::Diminishing && engine_->stillViewShiftPx() >= 0)
     s["diminish"]["still_view_shift_px"] = engine_->stillViewShiftPx();
+  if (mode_ == Mode::Diminishing && engine_->focalScale() > 0) s["diminish"]["focal_scale"] = engine_->focalScale();
   if (source_ended_) s["note"] = kSourceEnded;
   return s;
 }

@@ -365,6 +365,7 @@ void Engine::setModel(std::shared_ptr<const TexturedModel> model) {
     s.pipeline_failed = false;
     s.model = model;
     still_view_shift_px_ = -1;
+    focal_scale_ = 0;
     s.reported_state.reset();
   });
 }
@@ -550,6 +551,7 @@ void Engine::renderLoop() {
         if (r.diminished) ++frames_diminished_;
         if (r.pose && s.model && s.model->metadata.camera_motion == "still")
           still_view_shift_px_ = diminish::stillViewShiftPx(*r.pose, s.pipeline->view());
+        if (r.pose && s.model && s.model->metadata.camera_motion != "parallax") focal_scale_ = r.focal_scale;
         if (r.state == DiminishState::Relocalizing) ++frames_lost_;
         if (r.relocalized) ++relocalizations_;
         if (!s.reported_state || *s.reported_state != r.state) {

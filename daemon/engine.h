@@ -144,6 +144,9 @@ class Engine {
   // tracked view has moved from where it was captured (a knock of the camera); negative when
   // unknown or the model is not a still camera's.
   double stillViewShiftPx() const { return still_view_shift_px_; }
+  // A still or pan-tilt camera's model: the zoom tracked on the last frame with a pose (the
+  // live focal length over the calibration's); 0 for other models or before one.
+  double focalScale() const { return focal_scale_; }
   std::optional<CameraIntrinsics> camera() const;
   double lastFrameMs() const { return last_frame_ms_; }
   // Per-frame processing time over the last kLatencyWindow frames (0 before the first frame).
@@ -193,6 +196,7 @@ class Engine {
   std::set<std::string> skipped_reported_;  // capture thread only
   std::atomic<double> last_frame_ms_{0};
   std::atomic<double> still_view_shift_px_{-1};
+  std::atomic<double> focal_scale_{0};
   // A fixed ring (no allocation per frame), copied and sorted only when status asks.
   static constexpr size_t kLatencyWindow = 512;
   mutable std::mutex latency_mutex_;

@@ -63,11 +63,13 @@ const TexturedModel& checkedModel(const std::shared_ptr<const TexturedModel>& mo
 // registration is the worker's between the two: never both threads on the same buffers.
 class DiminishPipeline::PhotometricWorker {
  public:
-  PhotometricWorker(PhotometricRegistration& registration, const CameraIntrinsics& view)
-      : registration_(registration), view_(view), job_([this] { update(); }) {}
+  explicit PhotometricWorker(PhotometricRegistration& registration)
+      : registration_(registration), job_([this] { update(); }) {}
 
   // Only while idle (after finish()).
-  void start(const cv::Mat& live, const IbrFrame& ibr, const cv::Mat& mask, const WorldToCamera& pose) {
+  void start(const cv::Mat& live, const IbrFrame& ibr, const cv::Mat& mask, const WorldToCamera& pose,
+             const CameraIntrinsics& view) {
+    view_ = view;
     live.copyTo(live_);
     ibr.colour.copyTo(ibr_);
     ibr.depth.copyTo(depth_);
@@ -92,7 +94,7 @@ class DiminishPipeline::PhotometricWorker {
   }
 
   PhotometricRegistration& registration_;
-  const CameraIntrinsics view_;
+  CameraIntrinsics view_;
   // Its inputs (copies: the loop goes on with its own buffers).
   cv::Mat live_, ibr_, depth_, mask_;
   WorldToCamera pose_;
@@ -106,7 +108,8 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
     : model_(std::move(model)),
       options_(options),
       camera_(checkedCamera(camera)),
-      view_(camera_.withoutDistortion()),
+      calibrated_view_(camera_.withoutDistortion()),
+      view_(calibrated_view_),
       undistorter_(camera_),
       tracker_(options.tracking),
       relocalizer_(options.tracking),
@@ -122,7 +125,11 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   up_ = m.scene_up ? m.scene_up : estimateSceneUp(m);
   // A still or pan-tilt camera's model: every keyframe shares one centre, and so does the live
   // camera; it is tracked as a rotation about it.
+  // A pan-tilt camera may zoom as well (a pan-tilt-zoom head): the zoom is tracked with the
+  // rotation. A still camera's is not: the zoom fitted to the noise of the still ViSP cube cost its
+  // ellipse 0.66 dB, and a still camera whose lens was turned needs a new capture anyway.
   if (m.metadata.camera_motion != "parallax") tracker_.setFixedCentre(m.keyframes.front().pose.cameraCentre());
+  tracker_.setFitZoom(m.metadata.camera_motion == "rotation");
   int f = options.tracking_downscale;
   if (f == 0) {
     f = 1;
@@ -134,21 +141,20 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   options_.tracking_downscale = f;
   if (view_.width % f || view_.height % f)
     throw std::invalid_argument("diminish: the image size must be divisible by tracking_downscale");
-  track_view_ = f == 1 ? view_ : view_.resized(view_.width / f, view_.height / f);
   int r = options.render_downscale;
   if (r == 0) r = view_.width >= DiminishOptions::kHalfRenderWidth && view_.width % 2 == 0 && view_.height % 2 == 0 ? 2 : 1;
   if (r != 1 && r != 2) throw std::invalid_argument("diminish: render_downscale must be 0 (auto), 1 or 2");
   options_.render_downscale = r;
   if (view_.width % r || view_.height % r) throw std::invalid_argument("diminish: the image size must be divisible by render_downscale");
-  render_view_ = r == 1 ? view_ : view_.resized(view_.width / r, view_.height / r);
-  if (options.background_photometric) worker_ = std::make_unique<PhotometricWorker>(photometric_, view_);
+  setFocalScale(1);  // the tracking and render views
+  if (options.background_photometric) worker_ = std::make_unique<PhotometricWorker>(photometric_);
   if (options.background_tracking_reference)
     reference_job_ = std::make_unique<BackgroundJob>([this] { prepareTrackingReference(); });
   if (options.background_relocalization) {
     relocalization_grey_.create(view_.height, view_.width, CV_8UC1);
     relocalization_job_ = std::make_unique<BackgroundJob>([this] {
       const Clock::time_point begin = Clock::now();
-      relocalization_found_ = relocalizer_.relocalize(relocalization_grey_, view_, cv::Mat());
+      relocalization_found_ = relocalizer_.relocalize(relocalization_grey_, relocalization_view_, cv::Mat());
       relocalization_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
       // SIFT's pyramid was freed into the heap, which keeps freed blocks (allocator_tuning.h):
       // its pages go back here, off the frame path, so that a long-running daemon's RSS is its
@@ -175,7 +181,15 @@ void DiminishPipeline::startPhotometric() {
     return;
   }
   // The worker is idle here (finishPhotometric ran before this frame's render).
-  worker_->start(live_bgr_, ibr_, compositor_.mask(), pose_);
+  worker_->start(live_bgr_, ibr_, compositor_.mask(), pose_, view_);
+}
+
+void DiminishPipeline::setFocalScale(double focal_scale) {
+  focal_scale_ = focal_scale;
+  view_ = calibrated_view_.zoomed(focal_scale);
+  const int f = options_.tracking_downscale, r = options_.render_downscale;
+  track_view_ = f == 1 ? view_ : view_.resized(view_.width / f, view_.height / f);
+  render_view_ = r == 1 ? view_ : view_.resized(view_.width / r, view_.height / r);
 }
 
 void DiminishPipeline::finishPhotometric() {
@@ -318,6 +332,7 @@ void DiminishPipeline::relocalizeInBackground(DiminishFrameResult& result) {
     }
   }
   live_grey_.copyTo(relocalization_grey_);  // allocated at construction: the same size
+  relocalization_view_ = view_;
   relocalization_job_->start();
   relocalization_started_ = true;
   result.relocalization_pending = true;
@@ -398,6 +413,9 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   have_pose_ = true;
   pose_ = result.tracking.pose;
   result.pose = pose_;
+  // The tracker measured the zoom against the focal length it was given (the last frame's).
+  if (!result.relocalized && result.tracking.focal_scale != 1) setFocalScale(focal_scale_ * result.tracking.focal_scale);
+  result.focal_scale = focal_scale_;
 
   renderAt(pose_);
   result.times.render = msSince(mark);

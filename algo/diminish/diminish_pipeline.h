@@ -106,6 +106,7 @@ struct DiminishFrameResult {
                             // the pose found for an earlier frame was taken up; this one has none)
   bool relocalization_pending = false;  // background_relocalization: one runs on the worker after this frame
   std::optional<WorldToCamera> pose;
+  double focal_scale = 1;  // the live camera's focal length over the calibration's (a zoom: models of a fixed centre)
   TrackingResult tracking;
   RoiCompositor::Residual residual;
   size_t roi_pixels = 0;
@@ -144,7 +145,10 @@ class DiminishPipeline {
   bool enabled() const { return enabled_; }
 
   DiminishState state() const { return state_; }
-  const CameraIntrinsics& view() const { return view_; }  // pinhole geometry of the output
+  // Pinhole geometry of the output: the calibration's without distortion, at the zoom tracked
+  // (focalScale()).
+  const CameraIntrinsics& view() const { return view_; }
+  double focalScale() const { return focal_scale_; }
   const cv::Mat& undistorted() const { return live_bgr_; }  // the last live frame, undistorted
   const cv::Mat& mask() const { return compositor_.mask(); }
   const IbrFrame& ibr() const { return ibr_; }
@@ -177,11 +181,15 @@ class DiminishPipeline {
   // finish() waits for it and gives the renderer the new ratios; in line without a worker.
   void startPhotometric();
   void finishPhotometric();
+  // A zoom was tracked: view_, track_view_ and render_view_ at `focal_scale` of the calibration's
+  // focal length. Only between tracking and startTrackingReference (the reference worker reads them).
+  void setFocalScale(double focal_scale);
   class PhotometricWorker;  // its thread and buffers, in the .cpp
 
   std::shared_ptr<const TexturedModel> model_;
   DiminishOptions options_;
-  CameraIntrinsics camera_, view_;
+  CameraIntrinsics camera_, calibrated_view_, view_;  // view_: calibrated_view_ zoomed by focal_scale_
+  double focal_scale_ = 1;
   ImageUndistorter undistorter_;
   IbrRenderer renderer_;
   SynthesisTracker tracker_;
@@ -210,6 +218,7 @@ class DiminishPipeline {
   std::unique_ptr<BackgroundJob> reference_job_;
   // background_relocalization: the frame it works on, what it found, whether a result waits.
   cv::Mat relocalization_grey_;
+  CameraIntrinsics relocalization_view_;  // view_ when it started (view_ may change meanwhile)
   TrackingResult relocalization_found_;
   double relocalization_ms_ = 0;
   bool relocalization_started_ = false;

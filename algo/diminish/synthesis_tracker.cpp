@@ -106,6 +106,20 @@ WorldToCamera PoseSolver::fitRotationAboutCentre(const cv::Matx33d& k) const {
   return WorldToCamera::fromRt(rotation, -rotation * centre);
 }
 
+double PoseSolver::fitZoom(const cv::Matx33d& k, const WorldToCamera& pose) const {
+  double pq = 0, qq = 0;
+  for (size_t i = 0; i < in_object_.size(); ++i) {
+    const Eigen::Vector3d c = pose.apply(Eigen::Vector3d(in_object_[i].x, in_object_[i].y, in_object_[i].z));
+    if (c.z() <= 1e-9) continue;
+    const double qx = c.x() / c.z(), qy = c.y() / c.z();
+    pq += (in_image_[i].x - k(0, 2)) / k(0, 0) * qx + (in_image_[i].y - k(1, 2)) / k(1, 1) * qy;
+    qq += qx * qx + qy * qy;
+  }
+  const double zoom = qq > 0 && pq > 0 ? pq / qq : 1;
+  const double half_diagonal_px = std::hypot(k(0, 2), k(1, 2));  // the principal point is near the middle
+  return std::isfinite(zoom) && std::abs(zoom - 1) * half_diagonal_px >= kMinZoomPx ? zoom : 1;
+}
+
 void PoseSolver::setPose(const WorldToCamera& pose) {
   const Eigen::AngleAxisd turn(pose.rotation);
   for (int i = 0; i < 3; ++i) {
@@ -142,6 +156,8 @@ void PoseSolver::refineFrom(const std::vector<cv::Point3f>& object, const std::v
   const size_t n = std::min(object.size(), image.size());
   WorldToCamera pose;
   double sum2 = 0;
+  double zoom = 1;
+  cv::Matx33d zoomed = k;  // k at the zoom fitted (k itself without setFitZoom)
   // Refine on the points in in_object_ / in_image_, judge every point against the refined pose,
   // and once more on the points that agree with it (the refined pose usually wins back a few).
   for (int round = 0; round < 2 && in_object_.size() >= 6; ++round) {
@@ -149,15 +165,26 @@ void PoseSolver::refineFrom(const std::vector<cv::Point3f>& object, const std::v
     const double angle = rotation_vector_.norm();
     pose.rotation = angle > 0 ? Eigen::AngleAxisd(angle, rotation_vector_ / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
     pose.translation = translation_;
-    if (fixed_centre_) pose = fitRotationAboutCentre(k);
-    else refinePoseLm(in_object_, in_image_, k, pose);
+    if (fixed_centre_) {
+      pose = fitRotationAboutCentre(zoomed);
+      for (int turn = 0; fit_zoom_ && turn < 3; ++turn) {  // converges in two or three: the two barely interact
+        zoom = fitZoom(k, pose);
+        zoomed = k;
+        zoomed(0, 0) *= zoom;
+        zoomed(1, 1) *= zoom;
+        pose = fitRotationAboutCentre(zoomed);
+      }
+    } else {
+      refinePoseLm(in_object_, in_image_, k, pose);
+    }
     setPose(pose);
     if (!pose.isFinite()) {
       result.failure = "pose refinement diverged";
       return;
     }
-    sum2 = judge(object, image, k, pose, gate.reprojection_px);
+    sum2 = judge(object, image, zoomed, pose, gate.reprojection_px);
   }
+  result.focal_scale = zoom;
   const int count = int(in_object_.size());
   result.pose = pose;
   result.inliers = count;

@@ -50,6 +50,12 @@ class PoseSolver {
   // coordinates and the refinement fits the rotation alone (RANSAC's 6-DoF pose still picks the
   // inliers). nullopt: the general 6-DoF pose.
   void setFixedCentre(std::optional<Eigen::Vector3d> centre) { fixed_centre_ = centre; }
+  // With a fixed centre: the refinement fits a zoom too (the focal length, about the principal
+  // point), alternating with the rotation; the result's focal_scale is the live focal length over
+  // k's. A zoom that moves no image corner by kMinZoomPx is taken as none, so that a fixed lens
+  // does not wander with the noise.
+  void setFitZoom(bool fit) { fit_zoom_ = fit; }
+  static constexpr double kMinZoomPx = 1.0;
 
  private:
   void setPose(const WorldToCamera& pose);
@@ -64,9 +70,13 @@ class PoseSolver {
   // The rotation about fixed_centre_ that best turns the world bearings of in_object_ into the
   // camera bearings of in_image_ (Kabsch; no allocation).
   WorldToCamera fitRotationAboutCentre(const cv::Matx33d& k) const;
+  // The focal scale of `k` that best maps the points of in_object_, seen at `pose`, onto in_image_
+  // (least squares on the offsets from the principal point; no allocation).
+  double fitZoom(const cv::Matx33d& k, const WorldToCamera& pose) const;
 
   Eigen::Vector3d rotation_vector_ = Eigen::Vector3d::Zero(), translation_ = Eigen::Vector3d::Zero();  // the estimate
   std::optional<Eigen::Vector3d> fixed_centre_;
+  bool fit_zoom_ = false;
   Ransac ransac_kind_;
   PnpRansac ransac_;
   std::vector<int> ransac_inliers_;
@@ -130,6 +140,8 @@ class SynthesisTracker {
   void reset() { have_last_ = false; }
   // See PoseSolver::setFixedCentre.
   void setFixedCentre(std::optional<Eigen::Vector3d> centre) { solver_.setFixedCentre(centre); }
+  // See PoseSolver::setFitZoom.
+  void setFitZoom(bool fit) { solver_.setFitZoom(fit); }
   // The pose the last call started from (previous_pose, or its constant-velocity prediction).
   const WorldToCamera& lastPrediction() const { return predicted_; }
   const TrackingOptions& options() const { return options_; }

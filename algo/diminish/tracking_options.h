@@ -91,6 +91,7 @@ struct TrackingResult {
   double inlier_ratio = 0, rms_px = 0;
   const char* failure = "";  // why not ok: a static string (no per-frame allocation)
   int keyframe = -1;         // relocalization: the keyframe that matched
+  double focal_scale = 1;    // a zoom: the live focal length over the one tracked with (PoseSolver::setFitZoom)
 };
 
 }  // namespace diminish

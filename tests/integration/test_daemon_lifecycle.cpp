@@ -261,6 +261,9 @@ TEST(DaemonLifecycle, AStillCameraIsCapturedSavedAndDiminished) {
     EXPECT_GE(status["diminish"]["still_view_shift_px"].get<double>(), 0.0);
     EXPECT_LT(status["diminish"]["still_view_shift_px"].get<double>(), 1.0) << status.dump();
     std::cout << "still camera: the picture moved " << status["diminish"]["still_view_shift_px"].get<double>() << " px\n";
+    // Nor was it zoomed: the focal length is the calibration's.
+    ASSERT_TRUE(status["diminish"].contains("focal_scale")) << status.dump();
+    EXPECT_NEAR(status["diminish"]["focal_scale"].get<double>(), 1.0, 0.005) << status.dump();
     const CtlResult shot = ctl(socket, "snapshot last");
     ASSERT_EQ(shot.rc, 0) << context(daemon, shot);
     EXPECT_TRUE(shot.data["diminished"].get<bool>()) << shot.output;

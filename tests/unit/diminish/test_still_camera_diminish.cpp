@@ -4,7 +4,7 @@
 // change, the colour ratios; with the ROI drawn as an ellipse on the picture, also when the camera
 // is knocked after it was drawn. A camera that only turns: a 60-degree pan of the synthetic
 // generator's scene captured as a rotation-only model, a patch removed from views between its
-// keyframes.
+// keyframes; and a pan that zooms 1.0 -> 1.3, its zoom followed while diminishing.
 #include <algorithm>
 #include <optional>
 
@@ -235,30 +235,52 @@ WorldToCamera panPose(double pan_deg, double tilt_deg) {
 
 }  // namespace
 
-TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
-  const auto photos = synth::defaultPhotographs(DIMINISH_SHARED_DIR, DIMINISH_VISP_IMAGES_DIR);
-  if (photos.empty()) GTEST_SKIP() << "no photographs to texture the synthetic scene";
-  if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
-  const CameraIntrinsics camera = CameraIntrinsics::pinhole(320, 240, 260, 260, 159.5, 119.5);
-  const synth::Scene scene = synth::tabletopScene(photos);
-  synth::RenderOptions render;
-  render.supersampling = 1;
-  render.noise_sigma = 2;
-  CaptureSession session(camera, CaptureOptions{});
-  constexpr int kFrames = 60;
-  for (int i = 0; i < kFrames; ++i) {
-    const double s = double(i) / (kFrames - 1);
-    ImageFrame f;
-    f.image = synth::renderView(scene, camera, panPose(-30 + 60 * s, 8 * std::sin(2 * M_PI * s)), render);
-    f.sequence = uint64_t(i);
-    f.timestamp_ns = i * kFrameIntervalNs;
-    session.feed(f);
+// The synthetic generator's scene seen from one centre at 320x240, and its rotation-only models.
+class RotationOnlyDiminish : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto photos = synth::defaultPhotographs(DIMINISH_SHARED_DIR, DIMINISH_VISP_IMAGES_DIR);
+    if (photos.empty()) GTEST_SKIP() << "no photographs to texture the synthetic scene";
+    if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
+    scene_ = synth::tabletopScene(photos);
+    render_.supersampling = 1;
+    render_.noise_sigma = 2;
   }
-  ASSERT_EQ(session.noModelReason(), "");
-  session.finish();
-  ASSERT_EQ(session.model().metadata.camera_motion, "rotation");
-  const auto model = std::make_shared<const TexturedModel>(session.model());
-  // The model's world is the first frame's camera.
+
+  // 60 frames panning from `from_deg` over `pan_deg` (8 degrees of tilt up and down) while the
+  // focal length grows evenly by `zoom`, captured with `options`; null (a failure) unless they
+  // make a rotation-only model. Its world is the first frame's camera.
+  std::shared_ptr<const TexturedModel> captureSweep(double from_deg, double pan_deg, double zoom, const CaptureOptions& options) {
+    CaptureSession session(camera_, options);
+    constexpr int kFrames = 60;
+    for (int i = 0; i < kFrames; ++i) {
+      const double s = double(i) / (kFrames - 1);
+      ImageFrame f;
+      f.image = synth::renderView(scene_, camera_.zoomed(1 + (zoom - 1) * s),
+                                  panPose(from_deg + pan_deg * s, 8 * std::sin(2 * M_PI * s)), render_);
+      f.sequence = uint64_t(i);
+      f.timestamp_ns = i * kFrameIntervalNs;
+      session.feed(f);
+    }
+    EXPECT_EQ(session.noModelReason(), "");
+    if (!session.noModelReason().empty()) return nullptr;
+    session.finish();
+    EXPECT_EQ(session.model().metadata.camera_motion, "rotation");
+    if (session.model().metadata.camera_motion != "rotation") return nullptr;
+    return std::make_shared<const TexturedModel>(session.model());
+  }
+
+  const CameraIntrinsics camera_ = CameraIntrinsics::pinhole(320, 240, 260, 260, 159.5, 119.5);
+  synth::Scene scene_;
+  synth::RenderOptions render_;
+};
+
+TEST_F(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
+  const CameraIntrinsics& camera = camera_;
+  const synth::Scene& scene = scene_;
+  const synth::RenderOptions& render = render_;
+  const auto model = captureSweep(-30, 60, 1.0, CaptureOptions{});
+  ASSERT_TRUE(model);
   const WorldToCamera first = panPose(-30, 0);
 
   DiminishPipeline pipeline(model, camera, DiminishOptions{}, RenderSettings{});
@@ -322,6 +344,83 @@ TEST(RotationOnlyDiminish, RemovesAPatchFromViewsBetweenTheKeyframes) {
               model->keyframes.size(), restored.psnr_mask, telea.psnr_mask, scored, lost, worst_error_deg);
   EXPECT_EQ(lost, 0u);
   EXPECT_EQ(scored, std::size(pans));
+  EXPECT_GT(restored.psnr_mask, telea.psnr_mask + 6);
+}
+
+TEST_F(RotationOnlyDiminish, FollowsAZoomAndRemovesThePatch) {
+  const CameraIntrinsics& camera = camera_;
+  const synth::Scene& scene = scene_;
+  const synth::RenderOptions& render = render_;
+  // Captured panning 30 degrees while zooming in 1.0 -> 1.3 (capture.zoom_lens).
+  CaptureOptions zoom_lens;
+  zoom_lens.zoom_lens = true;
+  const auto model = captureSweep(-15, 30, 1.3, zoom_lens);
+  ASSERT_TRUE(model);
+  const WorldToCamera first = panPose(-15, 0);
+
+  // Diminished as a video: the camera pans 24 degrees back and zooms 1.0 -> 1.24 again, 2% a frame.
+  DiminishPipeline pipeline(model, camera, DiminishOptions{}, RenderSettings{});
+  const cv::Mat texture = eval::makeOccluderTexture(64, 9);
+  const cv::Size patch_size(50, 44);
+  eval::RestorationScorer out_score, telea_score;
+  size_t lost = 0, scored = 0;
+  double worst_error_deg = 0, worst_zoom_error = 0;
+  cv::Mat out;
+  constexpr int kViews = 13;
+  const auto truthAt = [](int j) { return panPose(-13 + 2 * j, 3); };
+  const auto zoomAt = [](int j) { return 1 + 0.02 * j; };
+  const Eigen::Vector3d anchor = truthAt(0).rotation.transpose() * camera.unproject({110, 170}).normalized();
+  {  // The ROI, placed on the first view with nothing in front yet.
+    ImageFrame f;
+    f.image = synth::renderView(scene, camera.zoomed(zoomAt(0)), truthAt(0), render);
+    ASSERT_TRUE(pipeline.process(f, out).pose) << "the first view was not relocalized";
+    const cv::Point2f foot(110, float(170 + patch_size.height / 2.0 + 4));
+    const std::optional<Roi> roi = pipeline.placeRoi(foot, patch_size.width / 2.0 + 12, patch_size.height + 18);
+    ASSERT_TRUE(roi);
+    pipeline.setRois({*roi});
+  }
+  for (int j = 1; j < kViews; ++j) {
+    const WorldToCamera truth = truthAt(j);
+    const CameraIntrinsics zoomed = camera.zoomed(zoomAt(j));
+    const Eigen::Vector2d centre = zoomed.project(truth.rotation * anchor);
+    // The patch grows with the zoom, as a thing in the scene does.
+    const cv::Size size(int(std::lround(patch_size.width * zoomAt(j))), int(std::lround(patch_size.height * zoomAt(j))));
+    const cv::Rect patch(int(std::lround(centre.x() - size.width / 2.0)), int(std::lround(centre.y() - size.height / 2.0)),
+                         size.width, size.height);
+    ASSERT_EQ(patch & cv::Rect(0, 0, camera.width, camera.height), patch) << "view " << j;
+    const cv::Mat clean = synth::renderView(scene, zoomed, truth, render);
+    cv::Mat occluded = clean.clone();
+    texture(cv::Rect(cv::Point(0, 0), size)).copyTo(occluded(patch));
+    ImageFrame f;
+    f.image = occluded;
+    f.sequence = uint64_t(j);
+    f.source_index = j;
+    const DiminishFrameResult r = pipeline.process(f, out);
+    if (!r.pose) {
+      ++lost;
+      continue;
+    }
+    const Eigen::Matrix3d relative = truth.rotation * first.rotation.transpose();
+    const double error = std::acos(std::clamp(((r.pose->rotation.transpose() * relative).trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+    const double zoom_error = std::abs(r.focal_scale / zoomAt(j) - 1);
+    EXPECT_LE(error, 0.2) << "view " << j;
+    EXPECT_LE(zoom_error, 0.01) << "view " << j << ": focal scale " << r.focal_scale << ", truth " << zoomAt(j);
+    EXPECT_EQ(pipeline.view().fx, camera.fx * r.focal_scale);
+    worst_error_deg = std::max(worst_error_deg, error);
+    worst_zoom_error = std::max(worst_zoom_error, zoom_error);
+    cv::Mat mask = cv::Mat::zeros(clean.size(), CV_8U), telea;
+    mask(patch).setTo(255);
+    eval::inpaintBaseline(occluded, mask, eval::InpaintMethod::Telea, telea);
+    out_score.add(out, clean, mask);
+    telea_score.add(telea, clean, mask);
+    ++scored;
+  }
+  const auto restored = out_score.result(), telea = telea_score.result();
+  std::printf("pan and zoom: %zu keyframes; patch PSNR %.2f dB, Telea %.2f dB over %zu views, %zu lost; rotation within "
+              "%.3f deg, zoom within %.2f%%\n",
+              model->keyframes.size(), restored.psnr_mask, telea.psnr_mask, scored, lost, worst_error_deg,
+              100 * worst_zoom_error);
+  EXPECT_EQ(lost, 0u);
   EXPECT_GT(restored.psnr_mask, telea.psnr_mask + 6);
 }
 
