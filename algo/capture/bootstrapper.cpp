@@ -116,12 +116,14 @@ BootstrapUpdate Bootstrapper::feed(const cv::Mat& image, const cv::Mat& grey, co
   // pixels off the best rotation (and zoom) by the time the triangulation angle is enough.
   const double off_rotation = medianOffRotationPx(intrinsics_, first, second, options_.zoom_lens);
   if (off_rotation < options_.rotation_max_residual_px) {
-    update.message = std::string("waiting: the camera only turned") + (options_.zoom_lens ? " or zoomed" : "") + " (the corners moved " + fixed(update.median_displacement_px, 1) +
-                     " px but stay within " + fixed(off_rotation, 2) + " px of a rotation" + (options_.zoom_lens ? " and zoom)" : ")");
+    const std::string turned = options_.zoom_lens ? "turned or zoomed" : "turned";
+    const std::string fit = options_.zoom_lens ? "a rotation and zoom" : "a rotation";
+    update.message = "waiting: the camera only " + turned + " (the corners moved " +
+                     fixed(update.median_displacement_px, 1) + " px but stay within " + fixed(off_rotation, 2) +
+                     " px of " + fit + ")";
     if (timed_out)
-      return fail(too_little_parallax(std::string("the camera only turned") + (options_.zoom_lens ? " or zoomed" : "") +
-                                      " (corners " + fixed(off_rotation, 2) + " px off a rotation" +
-                                      (options_.zoom_lens ? " and zoom)" : ")")),
+      return fail(too_little_parallax("the camera only " + turned + " (corners " + fixed(off_rotation, 2) + " px off " +
+                                      fit + ")"),
                   image, grey, index, timestamp_ns);
     return update;
   }

@@ -480,7 +480,8 @@ std::string CaptureSession::noModelReason() const {
   std::string nearest;
   if (!rotation_.broken() && rotation_.sweepDeg() > 0)
     nearest = "it was turning without moving: turn the camera at least " + fixed(options_.min_rotation_sweep_deg, 1) +
-              " deg" + (options_.zoom_lens ? " (or zoom over " + fixed(RotationSweepTracker::kMinZoomRange, 2) + "x)" : std::string()) +
+              " deg" +
+              (options_.zoom_lens ? " (or zoom over " + fixed(RotationSweepTracker::kMinZoomRange, 2) + "x)" : std::string()) +
               " for a rotation-only model";
   else if (still_.runFrames() * 2 >= options_.min_still_frames)
     nearest = "it was nearly a still camera: keep the camera fixed for " + std::to_string(options_.min_still_frames) +

@@ -8,10 +8,10 @@
 // least-squares rotation of the inliers), and with CaptureOptions::zoom_lens a change of focal
 // length too: a pan-tilt-zoom camera's views are related by K' R K^-1 with K' the zoomed K,
 // whatever the depth. (Not by default: moving towards a scene also magnifies it, and from a few
-// frames the two cannot be told apart; see docs/capture.md.) A fit
-// whose rays disagree by more than rotation_max_residual_px is not a rotation (the camera
-// translated, or the view is too blurred to tell) and ends the sweep. A keyframe is added every
-// rotation_keyframe_deg and every 10% of zoom; each keyframe keeps the focal length it was seen with.
+// frames the two cannot be told apart; see docs/capture.md.) A fit whose rays disagree by more
+// than rotation_max_residual_px is not a rotation (the camera translated, or the view is too
+// blurred to tell) and ends the sweep. A keyframe is added every rotation_keyframe_deg and every
+// 10% of zoom; each keyframe keeps the focal length it was seen with.
 //
 // buildRotationModel makes the model: the keyframes at their rotations (centre at the origin) on a
 // sphere of radius 1 around it, tessellated over the directions the keyframes saw.
@@ -120,9 +120,9 @@ double medianOffRotationPx(const CameraIntrinsics& intrinsics, const std::vector
                            const std::vector<cv::Point2f>& second, bool fit_zoom);
 
 // The model of a rotation sweep: its keyframes (poses R, centre 0, each at its own focal length)
-// on a sphere of radius 1 about the
-// centre, a grid in azimuth and elevation (about the first camera's y and x axes) every 2.5 degrees,
-// kept where some keyframe sees it (its image grown by 15% on each side). Scene up is the first
+// on a sphere of radius 1 about the centre, a grid in azimuth and elevation (about the first
+// camera's y and x axes) every 2.5 degrees, kept where some keyframe sees it (its image grown by
+// 15% on each side). Scene up is the first
 // camera's up (-y). metadata.camera_motion = "rotation". Throws std::invalid_argument on fewer than
 // 2 keyframes.
 TexturedModel buildRotationModel(const std::vector<RotationKeyframe>& keyframes, const CameraIntrinsics& intrinsics);
