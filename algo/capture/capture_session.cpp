@@ -45,11 +45,7 @@ WorldToCamera fromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
 // ", zoomed 1.00-1.30x" when the keyframes' focal lengths differ, else nothing.
 std::string zoomWords(const RotationSweepTracker& sweep) {
   if (sweep.zoomRange() < 1.01) return "";
-  double lowest = 1e9, highest = 0;
-  for (const RotationKeyframe& kf : sweep.keyframes()) {
-    lowest = std::min(lowest, kf.focal_scale);
-    highest = std::max(highest, kf.focal_scale);
-  }
+  const auto [lowest, highest] = sweep.focalScaleRange();
   return ", zoomed " + fixed(lowest, 2) + "-" + fixed(highest, 2) + "x";
 }
 

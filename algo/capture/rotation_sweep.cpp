@@ -10,6 +10,7 @@
 
 #include "algo/capture/still_camera.h"
 #include "algo/core/numbers.h"
+#include "algo/core/zoom_fit.h"
 
 namespace diminish {
 
@@ -25,6 +26,7 @@ constexpr double kGridStepDeg = 2.5;       // the sphere's tessellation
 constexpr double kMaxElevationDeg = 80;    // the grid stops short of the poles
 constexpr double kSeenMargin = 0.15;       // a keyframe "sees" this far past its image
 constexpr double kKeyframeZoom = 1.1;      // a keyframe every 10% of zoom
+constexpr double kMinZoomPx = 1.0;         // a zoom that moves no image corner this far is none
 
 double rotationAngleDeg(const Eigen::Matrix3d& r) {
   return std::acos(std::clamp((r.trace() - 1) / 2, -1.0, 1.0)) / kDegree;
@@ -115,20 +117,14 @@ RotationZoom fitPixelRotationZoom(const CameraIntrinsics& first_camera, const st
 
   // Refine in turn on the inliers: the zoom that best scales the turned rays' image-plane offsets
   // onto the second pixels' (least squares), then the rotation of the rays at that zoom.
+  // (Without fit_zoom, RANSAC's fit is already the least-squares rotation of its inliers.)
   const double half_diagonal = 0.5 * std::hypot(k.width, k.height);
   std::vector<Eigen::Vector3d> in_from, in_to;
-  for (int round = 0; round < 4; ++round) {
-    double pq = 0, qq = 0;
-    for (size_t i = 0; i < n; ++i) {
-      if (!inliers[i]) continue;
-      const Eigen::Vector3d d = fit.rotation * from[i];
-      if (d.z() <= 1e-6) continue;
-      const double qx = d.x() / d.z(), qy = d.y() / d.z();
-      pq += (second[i].x - k.cx) / k.fx * qx + (second[i].y - k.cy) / k.fy * qy;
-      qq += qx * qx + qy * qy;
-    }
-    if (fit_zoom && qq > 0 && pq > 0) fit.focal_scale = pq / qq;
-    if (std::abs(fit.focal_scale - 1) * half_diagonal < 1.0) fit.focal_scale = 1;  // a fixed lens stays fixed
+  for (int round = 0; fit_zoom && round < 4; ++round) {
+    ZoomFit zoom;
+    for (size_t i = 0; i < n; ++i)
+      if (inliers[i]) zoom.add(fit.rotation * from[i], second[i].x, second[i].y, k.fx, k.fy, k.cx, k.cy);
+    fit.focal_scale = zoom.scale(half_diagonal, kMinZoomPx);
     raysAtScale(fit.focal_scale);
     in_from.clear();
     in_to.clear();
@@ -217,13 +213,12 @@ void RotationSweepTracker::feed(const cv::Mat& image, const cv::Mat& grey, const
     addKeyframe(image, grey, timestamp_ns);
 }
 
-double RotationSweepTracker::zoomRange() const {
-  double lowest = 1, highest = 1;
-  for (size_t i = 0; i < keyframes_.size(); ++i) {
-    lowest = i == 0 ? keyframes_[i].focal_scale : std::min(lowest, keyframes_[i].focal_scale);
-    highest = i == 0 ? keyframes_[i].focal_scale : std::max(highest, keyframes_[i].focal_scale);
-  }
-  return highest / lowest;
+std::pair<double, double> RotationSweepTracker::focalScaleRange() const {
+  if (keyframes_.empty()) return {1, 1};
+  const auto [lowest, highest] = std::minmax_element(
+      keyframes_.begin(), keyframes_.end(),
+      [](const RotationKeyframe& a, const RotationKeyframe& b) { return a.focal_scale < b.focal_scale; });
+  return {lowest->focal_scale, highest->focal_scale};
 }
 
 std::string RotationSweepTracker::notSweepReason() const {

@@ -19,6 +19,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -62,8 +63,13 @@ class RotationSweepTracker {
   static constexpr double kMinZoomRange = 1.1;
   bool broken() const { return broken_; }
   double sweepDeg() const { return sweep_deg_; }  // largest angle between two keyframes' optical axes
-  // The keyframes' largest focal length over their smallest (1: the zoom never changed).
-  double zoomRange() const;
+  // The keyframes' smallest and largest focal_scale ({1, 1} before the first).
+  std::pair<double, double> focalScaleRange() const;
+  // The largest over the smallest (1: the zoom never changed).
+  double zoomRange() const {
+    const auto [lowest, highest] = focalScaleRange();
+    return highest / lowest;
+  }
   // The current frame's focal length over the calibration's.
   double focalScale() const { return focal_scale_; }
   // The current frame's rotation (world to camera), the last fit's median residual (pixels).

@@ -414,7 +414,8 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   pose_ = result.tracking.pose;
   result.pose = pose_;
   // The tracker measured the zoom against the focal length it was given (the last frame's).
-  if (!result.relocalized && result.tracking.focal_scale != 1) setFocalScale(focal_scale_ * result.tracking.focal_scale);
+  // (A relocalized pose fits no zoom: its focal_scale is 1.)
+  if (result.tracking.focal_scale != 1) setFocalScale(focal_scale_ * result.tracking.focal_scale);
   result.focal_scale = focal_scale_;
 
   renderAt(pose_);

@@ -106,7 +106,7 @@ struct DiminishFrameResult {
                             // the pose found for an earlier frame was taken up; this one has none)
   bool relocalization_pending = false;  // background_relocalization: one runs on the worker after this frame
   std::optional<WorldToCamera> pose;
-  double focal_scale = 1;  // the live camera's focal length over the calibration's (a zoom: models of a fixed centre)
+  double focal_scale = 1;  // the live camera's focal length over the calibration's (a zoom: rotation-only models)
   TrackingResult tracking;
   RoiCompositor::Residual residual;
   size_t roi_pixels = 0;

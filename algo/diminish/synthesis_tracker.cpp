@@ -9,6 +9,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/core/zoom_fit.h"
 #include "algo/diminish/mesh_depth.h"
 #include "algo/diminish/pnp_ransac.h"
 
@@ -107,17 +108,11 @@ WorldToCamera PoseSolver::fitRotationAboutCentre(const cv::Matx33d& k) const {
 }
 
 double PoseSolver::fitZoom(const cv::Matx33d& k, const WorldToCamera& pose) const {
-  double pq = 0, qq = 0;
-  for (size_t i = 0; i < in_object_.size(); ++i) {
-    const Eigen::Vector3d c = pose.apply(Eigen::Vector3d(in_object_[i].x, in_object_[i].y, in_object_[i].z));
-    if (c.z() <= 1e-9) continue;
-    const double qx = c.x() / c.z(), qy = c.y() / c.z();
-    pq += (in_image_[i].x - k(0, 2)) / k(0, 0) * qx + (in_image_[i].y - k(1, 2)) / k(1, 1) * qy;
-    qq += qx * qx + qy * qy;
-  }
-  const double zoom = qq > 0 && pq > 0 ? pq / qq : 1;
-  const double half_diagonal_px = std::hypot(k(0, 2), k(1, 2));  // the principal point is near the middle
-  return std::isfinite(zoom) && std::abs(zoom - 1) * half_diagonal_px >= kMinZoomPx ? zoom : 1;
+  ZoomFit fit;
+  for (size_t i = 0; i < in_object_.size(); ++i)
+    fit.add(pose.apply(Eigen::Vector3d(in_object_[i].x, in_object_[i].y, in_object_[i].z)), in_image_[i].x, in_image_[i].y,
+            k(0, 0), k(1, 1), k(0, 2), k(1, 2));
+  return fit.scale(std::hypot(k(0, 2), k(1, 2)), kMinZoomPx);  // the principal point is near the middle
 }
 
 void PoseSolver::setPose(const WorldToCamera& pose) {
