@@ -8,6 +8,7 @@ add_library(diminish_algo STATIC
   core/box_filter.cpp
   core/square_morphology.cpp
   core/background_job.cpp
+  core/pnp_ransac.cpp
   model/triangle_fans.cpp
   model/image_codec.cpp
   model/model_schema.cpp
@@ -33,6 +34,8 @@ add_library(diminish_capture STATIC
   capture/map_growth.cpp
   capture/capture_session.cpp
   capture/bundle_adjustment.cpp
+  capture/local_adjustment.cpp
+  capture/spare_image.cpp
   capture/offline_build.cpp
 )
 target_link_libraries(diminish_capture PUBLIC diminish_algo PRIVATE Ceres::ceres)
@@ -59,7 +62,6 @@ target_link_libraries(diminish_render PUBLIC diminish_algo PkgConfig::GLESV2 Thr
 # registration (5), and the loop that joins them (diminish_pipeline.h). ----
 add_library(diminish_dr STATIC
   diminish/mesh_depth.cpp
-  diminish/pnp_ransac.cpp
   diminish/synthesis_tracker.cpp
   diminish/relocalizer.cpp
   diminish/scene_up.cpp

@@ -16,10 +16,13 @@ struct CaptureOptions {
   int max_corners = 500;               // Harris corners detected in a frame
   double corner_quality = 0.005;       // goodFeaturesToTrack qualityLevel
   double corner_min_distance_px = 8;   // minimum spacing of corners
-  int lk_window_px = 21;               // LK window side
+  int lk_window_px = 21;               // LK window side (bootstrap; tracking_lk_window_px after)
   int lk_levels = 4;                   // pyramid levels above the base image
   double max_photometric_error = 25;   // LK mean absolute patch difference (grey levels)
   double max_forward_backward_px = 0.8;  // forward-then-backward disagreement
+  // Pyramid levels above the base of the backward check (-1: lk_levels). The check starts where
+  // the track began, so it needs no coarse levels to find it; CaptureSession's tracking uses 1.
+  int lk_backward_levels = -1;
 
   // ---- Bootstrap (3.1) ----
   int min_tracks = 60;                 // fewer surviving tracks: retry from a new initial frame
@@ -55,6 +58,7 @@ struct CaptureOptions {
   double max_grazing_angle_deg = 82;    // normal vs. viewing ray: seen edge-on
 
   // ---- Tracking and keyframes (3.3) ----
+  int tracking_lk_window_px = 17;       // LK window side once bootstrapped (the model points, candidates)
   double pnp_threshold_px = 2.0;        // RANSAC inlier distance for EPnP
   int min_inliers = 25;                 // fewer: tracking is lost
   double keyframe_max_mean_error_px = 1.2;  // tracking quality: mean inlier error
@@ -70,6 +74,10 @@ struct CaptureOptions {
   double growth_min_angle_deg = 1.0;    // triangulation angle of a new vertex
   int max_vertices = 3000;
   int local_ba_keyframes = 6;           // local adjustment at each keyframe (0: none)
+  // It runs on a worker thread and the frame path takes it up this many frames after the keyframe
+  // (waiting only if it is not done by then: a fixed lag, so every run gives the same model).
+  // 0: in line, before the keyframe's map growth.
+  int local_ba_lag_frames = 1;
   bool bundle_adjustment = true;        // full adjustment before saving
   int ba_max_iterations = 50;
   double ba_huber_px = 1.5;

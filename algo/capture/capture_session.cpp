@@ -1,13 +1,12 @@
 #include "algo/capture/capture_session.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <numeric>
 #include <sstream>
 #include <stdexcept>
 
-#include <opencv2/calib3d.hpp>
-#include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "algo/capture/two_view_geometry.h"
@@ -26,20 +25,12 @@ double axisAngleDeg(const WorldToCamera& a, const WorldToCamera& b) {
   return std::acos(std::clamp(a.opticalAxis().dot(b.opticalAxis()), -1.0, 1.0)) / kDegree;
 }
 
-void toRvecTvec(const WorldToCamera& pose, cv::Mat& rvec, cv::Mat& tvec) {
-  cv::Mat r;
-  cv::eigen2cv(pose.rotation, r);
-  cv::Rodrigues(r, rvec);
-  cv::eigen2cv(pose.translation, tvec);
-}
-
-WorldToCamera fromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
-  cv::Mat r;
-  cv::Rodrigues(rvec, r);
-  WorldToCamera pose;
-  cv::cv2eigen(r, pose.rotation);
-  cv::cv2eigen(tvec, pose.translation);
-  return pose;
+// Milliseconds since `since`, which moves to now.
+double msSince(std::chrono::steady_clock::time_point& since) {
+  const auto now = std::chrono::steady_clock::now();
+  const double ms = std::chrono::duration<double, std::milli>(now - since).count();
+  since = now;
+  return ms;
 }
 
 // ", zoomed 1.00-1.30x" when the keyframes' focal lengths differ, else nothing.
@@ -47,6 +38,24 @@ std::string zoomWords(const RotationSweepTracker& sweep) {
   if (sweep.zoomRange() < 1.01) return "";
   const auto [lowest, highest] = sweep.focalScaleRange();
   return ", zoomed " + fixed(lowest, 2) + "-" + fixed(highest, 2) + "x";
+}
+
+// Tracking the model points (and map growth's candidates): a 17 px window instead of the
+// bootstrap's 21 and a backward check without coarse levels, 4.5 -> 2.5 ms of LK a frame at
+// 640x480 on the synthetic capture with the same ATE (docs/capture.md).
+CaptureOptions trackingLkOptions(CaptureOptions options) {
+  options.lk_window_px = options.tracking_lk_window_px;
+  options.lk_backward_levels = 1;
+  return options;
+}
+
+BundleOptions localBundleOptions(const CaptureOptions& options) {
+  BundleOptions local;
+  local.window_keyframes = options.local_ba_keyframes;
+  local.max_iterations = 10;
+  local.huber_px = options.ba_huber_px;
+  local.threads = 1;
+  return local;
 }
 
 }  // namespace
@@ -70,8 +79,9 @@ CaptureSession::CaptureSession(const CameraIntrinsics& intrinsics, const Capture
       bootstrapper_(intrinsics, options),
       still_(options),
       rotation_(intrinsics, options),
-      tracker_(options),
-      growth_(intrinsics, options) {
+      tracker_(trackingLkOptions(options)),
+      growth_(intrinsics, options),
+      local_ba_(localBundleOptions(options)) {
   model_.metadata.scale_convention = "median-depth";
   model_.metadata.calibration = intrinsics;
 }
@@ -96,14 +106,18 @@ void CaptureSession::fillCounts(CaptureProgress& p) {
   p.candidates = growth_.candidates();
   p.view_range_deg = view_range_deg_;
   if (have_pose_ && state_ == CaptureState::Tracking) {
+    auto clock = std::chrono::steady_clock::now();
     p.pose = pose_;
     p.coverage = meshCoverage(model_.triangles, model_.vertices, pose_, ideal_, coverage_mask_, 4);
     coverage_sum_ += p.coverage;
     ++coverage_frames_;
+    p.stage_ms.coverage = msSince(clock);
   }
 }
 
 CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
+  const auto start = std::chrono::steady_clock::now();
+  auto clock = start;
   CaptureProgress progress;
   progress.frame_index = frame.source_index >= 0 ? frame.source_index : int64_t(frame.sequence);
   if (frame.image.empty() || frame.image.cols != intrinsics_.width || frame.image.rows != intrinsics_.height) {
@@ -118,6 +132,7 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
   const int previous = current_;
   current_ = 1 - current_;
   pyramids_[current_].build(grey, options_);
+  progress.stage_ms.pyramid = msSince(clock);
 
   if (state_ == CaptureState::Bootstrapping) {
     still_.feed(frame.image, grey, pyramids_[current_], pyramids_[previous], frame.timestamp_ns);
@@ -149,6 +164,7 @@ CaptureProgress CaptureSession::feed(const ImageFrame& frame) {
   if (state_ != CaptureState::Bootstrapping) progress.camera_motion = "parallax";
   fillCounts(progress);
   progress.state_changed = before != state_;
+  progress.stage_ms.total = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return progress;
 }
 
@@ -159,13 +175,18 @@ size_t CaptureSession::addKeyframe(const cv::Mat& image, const cv::Mat& grey, co
   kf.intrinsics = intrinsics_;
   kf.pose = pose;
   kf.timestamp_ns = timestamp_ns;
-  kf.image = image.clone();
+  kf.image = keyframe_images_.copyOf(image);
   for (const Keyframe& other : model_.keyframes) view_range_deg_ = std::max(view_range_deg_, axisAngleDeg(pose, other.pose));
   model_.keyframes.push_back(std::move(kf));
   const size_t index = model_.keyframes.size() - 1;
-  // A pyramid of its own (LK pyramids carry borders outside their ROI that clone() would drop).
+  // A pyramid of its own (LK pyramids carry borders outside their ROI that clone() would drop),
+  // built in the buffers of the oldest one it replaces: fresh buffers cost ~3 ms of page faults.
+  if (keyframe_pyramids_.size() >= kCachedKeyframePyramids) {
+    auto oldest = keyframe_pyramids_.extract(keyframe_pyramids_.begin());
+    oldest.key() = index;
+    keyframe_pyramids_.insert(std::move(oldest));
+  }
   keyframe_pyramids_[index].build(grey, options_);
-  while (keyframe_pyramids_.size() > kCachedKeyframePyramids) keyframe_pyramids_.erase(keyframe_pyramids_.begin());
   last_keyframe_frame_ = frame_count_;
   if (sink_) sink_(model_.keyframes[index], index);
   return index;
@@ -220,26 +241,18 @@ bool CaptureSession::estimatePose(CaptureProgress& progress) {
     const Eigen::Vector3f& v = model_.vertices[track_vertex_[i]];
     object_points_[i] = cv::Point3f(v.x(), v.y(), v.z());
   }
-  cv::Mat rvec, tvec;
-  toRvecTvec(pose_, rvec, tvec);
-  const bool found = cv::solvePnPRansac(object_points_, ideal_pixels_, k_, cv::noArray(), rvec, tvec, true, 100,
-                                        float(options_.pnp_threshold_px), 0.99, inliers_, cv::SOLVEPNP_EPNP);
+  // EPnP + RANSAC with the predicted pose as one more hypothesis (a prediction that holds ends
+  // RANSAC after a few samples), then EPnP and Levenberg-Marquardt on the inliers.
+  PnpRansacOptions ransac;
+  ransac.max_iterations = 100;
+  ransac.reprojection_px = options_.pnp_threshold_px;
+  WorldToCamera pose;
+  const bool found = pnp_.solve(object_points_, ideal_pixels_, k_, ransac, &pose_, pose, inliers_);
   if (!found || int(inliers_.size()) < options_.min_inliers) {
     progress.message = "tracking lost: EPnP found " + std::to_string(inliers_.size()) + " inliers of " +
                        std::to_string(n) + " (need " + std::to_string(options_.min_inliers) + ")";
     return false;
   }
-  // Refine on the inliers (Levenberg-Marquardt), then judge every tracked point.
-  std::vector<cv::Point3f> in_object;
-  std::vector<cv::Point2f> in_image;
-  in_object.reserve(inliers_.size());
-  in_image.reserve(inliers_.size());
-  for (int i : inliers_) {
-    in_object.push_back(object_points_[i]);
-    in_image.push_back(ideal_pixels_[i]);
-  }
-  cv::solvePnPRefineLM(in_object, in_image, k_, cv::noArray(), rvec, tvec);
-  const WorldToCamera pose = fromRvecTvec(rvec, tvec);
   if (!pose.isFinite()) {
     progress.message = "tracking lost: pose refinement diverged";
     return false;
@@ -358,16 +371,7 @@ void CaptureSession::insertKeyframe(const ImageFrame& frame, const cv::Mat& grey
   }
   progress.keyframe_inserted = true;
   progress.message = "keyframe " + std::to_string(index) + " at frame " + std::to_string(progress.frame_index);
-  if (options_.local_ba_keyframes > 0) {
-    // Keeps the structure consistent as it is extended, so errors do not pile up frame by frame.
-    BundleOptions local;
-    local.window_keyframes = options_.local_ba_keyframes;
-    local.max_iterations = 10;
-    local.huber_px = options_.ba_huber_px;
-    local.threads = 1;
-    bundleAdjust(model_, observations_, local);
-    pose_ = model_.keyframes[index].pose;
-  }
+  adjustLocally();
   if (!options_.map_growth) return;
   // Everything already in the model that this keyframe sees is occupied: no duplicate vertices.
   std::vector<cv::Point2f> occupied = track_pixels_;
@@ -395,6 +399,40 @@ void CaptureSession::insertKeyframe(const ImageFrame& frame, const cv::Mat& grey
                         " triangles";
 }
 
+void CaptureSession::adjustLocally() {
+  // Keeps the structure consistent as it is extended, so errors do not pile up frame by frame.
+  if (options_.local_ba_keyframes <= 0) return;
+  const size_t newest = model_.keyframes.size() - 1;
+  if (options_.local_ba_lag_frames <= 0) {
+    bundleAdjust(model_, observations_, localBundleOptions(options_));
+    pose_ = model_.keyframes[newest].pose;  // this frame is that keyframe
+    return;
+  }
+  if (local_ba_.started()) {
+    local_ba_wanted_ = true;  // one at a time: this keyframe joins the next, started at take-up
+    return;
+  }
+  local_ba_keyframe_ = newest;
+  local_ba_keyframe_pose_ = model_.keyframes[newest].pose;
+  local_ba_due_frame_ = frame_count_ + options_.local_ba_lag_frames;
+  local_ba_.start(model_, observations_);
+  ++local_adjustments_;
+}
+
+void CaptureSession::takeUpLocalAdjustment(bool now) {
+  if (!local_ba_.started() || (!now && frame_count_ < local_ba_due_frame_)) return;
+  if (local_ba_.running()) ++local_adjustment_waits_;
+  if (local_ba_.takeUp(model_)) {
+    // The camera keeps its pose relative to the keyframe the adjustment moved: the points it
+    // tracks moved with it.
+    pose_ = applyMotion(model_.keyframes[local_ba_keyframe_].pose, relativePose(local_ba_keyframe_pose_, pose_));
+  }
+  if (local_ba_wanted_) {
+    local_ba_wanted_ = false;
+    adjustLocally();
+  }
+}
+
 void CaptureSession::updateSharpness(const LkPyramid& pyramid) {
   // Mean gradient magnitude of the base level (LK's pyramid already holds its derivatives):
   // motion blur lowers it against the frames just before.
@@ -406,6 +444,9 @@ void CaptureSession::updateSharpness(const LkPyramid& pyramid) {
 }
 
 void CaptureSession::trackFrame(const ImageFrame& frame, const cv::Mat& grey, CaptureProgress& progress) {
+  auto clock = std::chrono::steady_clock::now();
+  takeUpLocalAdjustment(false);
+  progress.stage_ms.local_ba = msSince(clock);
   const LkPyramid& previous = pyramids_[1 - current_];
   const LkPyramid& current = pyramids_[current_];
   // Constant-velocity prediction: LK starts where the model points should be, which is what
@@ -437,20 +478,24 @@ void CaptureSession::trackFrame(const ImageFrame& frame, const cv::Mat& grey, Ca
     std::nth_element(flow.begin(), flow.begin() + flow.size() / 2, flow.end());
     progress.median_flow_px = flow[flow.size() / 2];
   }
+  progress.stage_ms.lk = msSince(clock);
   // Candidates have no depth yet: predict them with the rotation alone (points at infinity).
   const RelativePose motion = relativePose(pose_, predicted);
   const Eigen::Matrix3d h = ideal_.K() * motion.rotation * ideal_.K().inverse();
   growth_.track(tracker_, previous, current, cv::Matx33d(h(0, 0), h(0, 1), h(0, 2), h(1, 0), h(1, 1), h(1, 2), h(2, 0), h(2, 1), h(2, 2)));
   updateSharpness(current);
+  progress.stage_ms.candidates = msSince(clock);
 
   // Points that left the tracker come back by matching against the keyframes they were seen in:
   // every few frames, at once when few remain or when tracking was lost.
   const bool few = int(track_vertex_.size()) < std::max(3 * options_.min_inliers, options_.max_corners / 4);
   if (state_ == CaptureState::Lost || few || frame_count_ % 5 == 0) reacquire(predicted);
+  progress.stage_ms.reacquire = msSince(clock);
 
   const WorldToCamera before = pose_;
   if (have_velocity_) pose_ = predicted;  // the initial guess of the pose refinement
   const bool ok = estimatePose(progress);
+  progress.stage_ms.pose = msSince(clock);
   if (!ok) {
     pose_ = before;
     have_velocity_ = false;
@@ -465,7 +510,10 @@ void CaptureSession::trackFrame(const ImageFrame& frame, const cv::Mat& grey, Ca
   state_ = CaptureState::Tracking;
   trajectory_.push_back({progress.frame_index, frame.timestamp_ns, pose_});
   progress.keyframe_refusal = keyframeRefusal(progress);
-  if (progress.keyframe_refusal.empty()) insertKeyframe(frame, grey, progress);
+  if (progress.keyframe_refusal.empty()) {
+    insertKeyframe(frame, grey, progress);
+    progress.stage_ms.keyframe = msSince(clock);
+  }
 }
 
 std::string CaptureSession::noModelReason() const {
@@ -493,6 +541,8 @@ std::string CaptureSession::noModelReason() const {
 }
 
 CaptureSummary CaptureSession::finish() {
+  local_ba_wanted_ = false;  // the final adjustment below covers every keyframe
+  takeUpLocalAdjustment(true);
   CaptureSummary summary;
   if (model_.keyframes.empty() && rotation_.isSweep()) {
     model_ = buildRotationModel(rotation_.keyframes(), intrinsics_);

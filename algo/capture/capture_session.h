@@ -20,17 +20,34 @@
 #include "algo/capture/bundle_adjustment.h"
 #include "algo/capture/capture_options.h"
 #include "algo/capture/feature_tracking.h"
+#include "algo/capture/local_adjustment.h"
 #include "algo/capture/map_growth.h"
 #include "algo/capture/mesh_builder.h"
 #include "algo/capture/rotation_sweep.h"
+#include "algo/capture/spare_image.h"
 #include "algo/capture/still_camera.h"
 #include "algo/core/image_frame.h"
+#include "algo/core/pnp_ransac.h"
 #include "algo/model/textured_model.h"
 
 namespace diminish {
 
 enum class CaptureState { Bootstrapping, Tracking, Lost };
 const char* toString(CaptureState state);
+
+// Where a frame's time went, in ms (0 for a step that did not run): `diminish bench capture`
+// prints their medians and p99s.
+struct CaptureStageTimes {
+  double pyramid = 0;     // grey image and LK pyramid
+  double lk = 0;          // the model points tracked (forward and backward)
+  double candidates = 0;  // map growth's candidates tracked, sharpness
+  double reacquire = 0;   // lost points matched again against the keyframes
+  double pose = 0;        // EPnP + RANSAC, refinement, errors
+  double keyframe = 0;    // keyframe insertion: image, pyramid, sink, map growth (local BA when in line)
+  double local_ba = 0;    // taking the local adjustment up: the wait for the worker, if any, and the write-back
+  double coverage = 0;    // the mesh's image coverage
+  double total = 0;       // the whole feed()
+};
 
 struct CaptureProgress {
   CaptureState state = CaptureState::Bootstrapping;
@@ -53,6 +70,7 @@ struct CaptureProgress {
   int still_frames = 0;
   double rotation_sweep_deg = 0;
   std::optional<WorldToCamera> pose;
+  CaptureStageTimes stage_ms;
 };
 
 struct TrackedPose {
@@ -97,6 +115,10 @@ class CaptureSession {
   // Mean over tracked frames of the fraction of the image the mesh covers.
   double meanCoverage() const { return coverage_frames_ ? coverage_sum_ / double(coverage_frames_) : 0; }
   size_t lostFrames() const { return lost_frames_; }
+  // Local adjustments run on the worker, and how many of them the frame path had to wait for
+  // when it took them up (local_ba_lag_frames > 0).
+  size_t localAdjustments() const { return local_adjustments_; }
+  size_t localAdjustmentWaits() const { return local_adjustment_waits_; }
   int64_t bootstrapFrame() const { return bootstrap_frame_; }
 
  private:
@@ -109,6 +131,11 @@ class CaptureSession {
   void insertKeyframe(const ImageFrame& frame, const cv::Mat& grey, CaptureProgress& progress);
   size_t addKeyframe(const cv::Mat& image, const cv::Mat& grey, const WorldToCamera& pose, int64_t timestamp_ns);
   void fillCounts(CaptureProgress& progress);
+  // The local adjustment of the keyframes up to now: in line, or started on the worker.
+  void adjustLocally();
+  // Takes a local adjustment started on the worker up when it is due (or `now`), and starts the
+  // one a later keyframe asked for meanwhile.
+  void takeUpLocalAdjustment(bool now);
   void updateSharpness(const LkPyramid& pyramid);
 
   CameraIntrinsics intrinsics_, ideal_;
@@ -121,6 +148,13 @@ class CaptureSession {
   RotationSweepTracker rotation_;
   LkTracker tracker_;
   MapGrowth growth_;
+  LocalAdjustmentJob local_ba_;
+  SpareImage keyframe_images_;
+  int64_t local_ba_due_frame_ = -1;     // frame_count_ at which the running adjustment is taken up
+  size_t local_ba_keyframe_ = 0;        // the newest keyframe in it, and its pose before it
+  WorldToCamera local_ba_keyframe_pose_;
+  bool local_ba_wanted_ = false;        // a keyframe came while one ran: adjust again at take-up
+  size_t local_adjustments_ = 0, local_adjustment_waits_ = 0;
   CaptureState state_ = CaptureState::Bootstrapping;
 
   LkPyramid pyramids_[2];
@@ -141,6 +175,7 @@ class CaptureSession {
   std::vector<uchar> ok_;
   std::vector<float> errors_;
   std::vector<int> inliers_;
+  PnpRansac pnp_;
   std::vector<char> is_tracked_;
   // Per vertex: the keyframe that last observed it and where (distorted), for re-acquisition.
   std::vector<int32_t> vertex_keyframe_;

@@ -56,11 +56,14 @@ void LkTracker::track(const LkPyramid& previous, const LkPyramid& next, const st
         for (int s = range.start; s < range.end; ++s) {
           Share& share = j->self->shares_[size_t(s)];
           const int levels = j->self->options_.lk_levels;
+          const int back_levels = j->self->options_.lk_backward_levels < 0
+                                      ? levels
+                                      : std::min(levels, j->self->options_.lk_backward_levels);
           cv::calcOpticalFlowPyrLK(j->previous->levels, j->next->levels, share.from, share.to, share.status, share.error,
                                    j->window, levels, j->criteria, j->flags);
           share.back = share.from;
           cv::calcOpticalFlowPyrLK(j->next->levels, j->previous->levels, share.to, share.back, share.back_status,
-                                   share.back_error, j->window, levels, j->criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
+                                   share.back_error, j->window, back_levels, j->criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
         }
       },
       double(share_count));

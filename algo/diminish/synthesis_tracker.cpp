@@ -11,7 +11,7 @@
 
 #include "algo/core/zoom_fit.h"
 #include "algo/diminish/mesh_depth.h"
-#include "algo/diminish/pnp_ransac.h"
+#include "algo/core/pnp_ransac.h"
 
 namespace diminish {
 

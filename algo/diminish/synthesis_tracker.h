@@ -16,7 +16,7 @@
 #include "algo/core/camera_intrinsics.h"
 #include "algo/core/square_morphology.h"
 #include "algo/core/pose.h"
-#include "algo/diminish/pnp_ransac.h"
+#include "algo/core/pnp_ransac.h"
 #include "algo/diminish/tracking_options.h"
 
 namespace diminish {

@@ -339,8 +339,8 @@ TEST(DaemonRecipe, TheDocumentedRecipeEndsWithADiminishedSnapshot) {
   ASSERT_EQ(rc, 0) << output << "\n--- daemon log:\n" << log;
   EXPECT_NE(output.find("diminished: true"), std::string::npos) << output;
   EXPECT_NE(output.find("keyframes: 13"), std::string::npos) << output;
-  EXPECT_NE(output.find("vertices: 429"), std::string::npos) << output;
-  EXPECT_NE(output.find("triangles: 790"), std::string::npos) << output;
+  EXPECT_NE(output.find("vertices: 430"), std::string::npos) << output;
+  EXPECT_NE(output.find("triangles: 782"), std::string::npos) << output;
 }
 
 // diminishctl wait: started before the daemon, it waits for it to come up; --timeout may follow

@@ -1,4 +1,5 @@
 // diminish bench capture: the pre-observation figures of docs/capture.md, one row per sequence.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -6,6 +7,7 @@
 #include <iostream>
 #include <map>
 #include <sstream>
+#include <thread>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -43,22 +45,30 @@ struct LiveFigures {
   size_t keyframes = 0, vertices = 0, tracked = 0;
   double coverage = 0, median_error = 0, ate = 0, ate_relative = 0, path = 0, ba_before = 0, ba_after = 0;
   std::vector<double> tracking_ms;
+  std::vector<CaptureStageTimes> stages;  // per tracked frame
+  size_t local_adjustments = 0, local_adjustment_waits = 0;
 };
 
-LiveFigures runLive(const LiveSequence& seq, CaptureOptions options) {
+// `paced`: frames are fed at their timestamps (a 30 fps camera), so that work on the session's
+// worker (the local adjustment) overlaps the wait for the next frame as it does live.
+LiveFigures runLive(const LiveSequence& seq, CaptureOptions options, bool paced) {
   LiveFigures f;
   CaptureSession session(seq.intrinsics, options);
   ImageFrame frame;
+  const auto first = std::chrono::steady_clock::now();
   for (size_t i = 0; i < seq.frames.size(); ++i) {
     frame.image = seq.frames[i];
     frame.sequence = i;
     frame.source_index = int64_t(i);
     frame.timestamp_ns = int64_t(i) * 33'333'333;
+    if (paced) std::this_thread::sleep_until(first + std::chrono::nanoseconds(frame.timestamp_ns));
     const bool tracking = session.state() != CaptureState::Bootstrapping;
     const auto begin = std::chrono::steady_clock::now();
-    session.feed(frame);
-    if (tracking)
+    const CaptureProgress progress = session.feed(frame);
+    if (tracking) {
       f.tracking_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - begin).count());
+      f.stages.push_back(progress.stage_ms);
+    }
   }
   f.bootstrap = session.bootstrapFrame();
   f.tracked = session.trackedFrames();
@@ -76,23 +86,60 @@ LiveFigures runLive(const LiveSequence& seq, CaptureOptions options) {
   f.path = e.path_length;
   const CaptureSummary summary = session.finish();
   f.keyframes = summary.keyframes;
+  f.local_adjustments = session.localAdjustments();
+  f.local_adjustment_waits = session.localAdjustmentWaits();
   f.vertices = summary.vertices;
   f.ba_before = summary.bundle.rms_before_px;
   f.ba_after = summary.bundle.rms_after_px;
   return f;
 }
 
-Row liveRow(const std::string& name, const LiveSequence& seq, const CaptureOptions& options, bool with_cost) {
+std::string medianAndP99(std::vector<double> ms) {
+  if (ms.empty()) return "-";
+  std::sort(ms.begin(), ms.end());
+  return fixed(ms[ms.size() / 2], 2) + " / " + fixed(ms[std::min(ms.size() - 1, size_t(0.99 * ms.size()))], 2);
+}
+
+// Where the tracked frames' time went, one row per step of CaptureSession::feed.
+void printStageTable(const std::string& name, const std::vector<CaptureStageTimes>& stages, const std::string& waits) {
+  if (stages.empty()) return;
+  const std::pair<const char*, double CaptureStageTimes::*> steps[] = {
+      {"pyramid", &CaptureStageTimes::pyramid},       {"LK of the model points", &CaptureStageTimes::lk},
+      {"candidates, sharpness", &CaptureStageTimes::candidates}, {"re-acquisition", &CaptureStageTimes::reacquire},
+      {"pose", &CaptureStageTimes::pose},             {"keyframe insertion", &CaptureStageTimes::keyframe},
+      {"local BA taken up", &CaptureStageTimes::local_ba},
+      {"coverage", &CaptureStageTimes::coverage},     {"total", &CaptureStageTimes::total}};
+  std::cout << "\n" << name << ", fed at 30 fps, " << stages.size() << " tracked frames; " << waits << "; ms:\n\n"
+            << "| step | median / p99 (all frames) | mean | frames it ran in | median / max where it ran |\n"
+            << "|---|---|---|---|---|\n";
+  for (const auto& [label, field] : steps) {
+    std::vector<double> all, ran;
+    double sum = 0;
+    for (const CaptureStageTimes& t : stages) {
+      all.push_back(t.*field);
+      sum += t.*field;
+      if (t.*field > 0) ran.push_back(t.*field);
+    }
+    std::sort(ran.begin(), ran.end());
+    std::cout << "| " << label << " | " << medianAndP99(all) << " | " << fixed(sum / double(stages.size()), 2) << " | "
+              << ran.size() << " | "
+              << (ran.empty() ? std::string("-") : fixed(ran[ran.size() / 2], 2) + " / " + fixed(ran.back(), 2))
+              << " |\n";
+  }
+}
+
+Row liveRow(const std::string& name, const LiveSequence& seq, const CaptureOptions& options, bool with_cost,
+            std::vector<CaptureStageTimes>* stages = nullptr, std::string* waits = nullptr) {
   Row row;
   row.name = name;
   if (seq.frames.empty()) {
     row.bootstrap = "(data absent)";
     return row;
   }
-  const LiveFigures grown = runLive(seq, options);
+  const LiveFigures grown = runLive(seq, options, with_cost);
   CaptureOptions no_growth = options;
   no_growth.map_growth = false;
-  const LiveFigures plain = runLive(seq, no_growth);
+  const LiveFigures plain = runLive(seq, no_growth, false);
   row.bootstrap = std::to_string(grown.bootstrap);
   row.keyframes = std::to_string(grown.keyframes) + " (" + std::to_string(grown.tracked) + "/" +
                   std::to_string(seq.frames.size()) + " tracked)";
@@ -101,11 +148,10 @@ Row liveRow(const std::string& name, const LiveSequence& seq, const CaptureOptio
   row.error = fixed(grown.median_error, 2);
   if (!seq.reference.empty()) row.ate = fixed(grown.ate, 4) + " (" + fixed(100 * grown.ate_relative, 2) + "%)";
   row.ba = fixed(grown.ba_before, 2) + " -> " + fixed(grown.ba_after, 2);
-  if (with_cost && !grown.tracking_ms.empty()) {
-    std::vector<double> ms = grown.tracking_ms;
-    std::sort(ms.begin(), ms.end());
-    row.cost = fixed(ms[ms.size() / 2], 2) + " / " + fixed(ms[std::min(ms.size() - 1, size_t(0.99 * ms.size()))], 2);
-  }
+  if (with_cost) row.cost = medianAndP99(grown.tracking_ms);
+  if (stages) *stages = grown.stages;
+  if (waits) *waits = "local adjustments on the worker: " + std::to_string(grown.local_adjustments) +
+                     ", waited for at take-up: " + std::to_string(grown.local_adjustment_waits);
   return row;
 }
 
@@ -199,7 +245,10 @@ void addBenchCaptureCommand(CLI::App& bench) {
       const CaptureOptions options = settings().capture;
       const fs::path data = fs::path(shared) / "data";
       std::vector<Row> rows;
-      rows.push_back(liveRow("synthetic 640x480 (noise 2)", syntheticSequence(shared), options, true));
+      std::vector<CaptureStageTimes> synthetic_stages;
+      std::string synthetic_waits;
+      rows.push_back(liveRow("synthetic 640x480 (noise 2)", syntheticSequence(shared), options, true, &synthetic_stages,
+                             &synthetic_waits));
       CameraIntrinsics cube = CameraIntrinsics::pinhole(384, 288, 0, 0, 0, 0);
       if (auto k = hal::readIntrinsicsText(data / "visp-cube-moving/intrinsics.txt", {384, 288})) cube = *k;
       rows.push_back(liveRow("ViSP cube 384x288", imageSequence(data / "visp-cube-moving/images", cube,
@@ -212,6 +261,7 @@ void addBenchCaptureCommand(CLI::App& bench) {
       rows.push_back(offlineRow("templeRing", data / "templeRing", options));
       rows.push_back(offlineRow("dino", data / "dino", options));
       printTable(rows);
+      printStageTable("synthetic 640x480", synthetic_stages, synthetic_waits);
     } catch (const std::exception& e) {
       std::cerr << "diminish: bench capture: " << e.what() << "\n";
       exitCode() = 1;

@@ -1,6 +1,9 @@
 // Shared-data sequences for the capture tests: images, intrinsics, reference trajectories.
 #pragma once
 
+#include <chrono>
+#include <thread>
+
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -79,10 +82,14 @@ struct LiveRun {
 };
 
 // Feeds frames [0, end) (all when end < 0), then finish() unless `finish` is false.
-inline LiveRun runLive(CaptureSession& session, const Sequence& seq, int end = -1, bool finish = true) {
+// `frame_gap`: a pause before each frame, as between a camera's frames (work on the session's
+// worker then overlaps it, as live).
+inline LiveRun runLive(CaptureSession& session, const Sequence& seq, int end = -1, bool finish = true,
+                       std::chrono::milliseconds frame_gap = std::chrono::milliseconds(0)) {
   LiveRun run;
   const int n = end < 0 ? int(seq.images.size()) : std::min(end, int(seq.images.size()));
   for (int i = 0; i < n; ++i) {
+    if (frame_gap.count() > 0) std::this_thread::sleep_for(frame_gap);
     ImageFrame frame;
     frame.image = cv::imread(seq.images[i].string(), cv::IMREAD_UNCHANGED);
     frame.sequence = uint64_t(i);

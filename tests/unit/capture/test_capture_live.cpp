@@ -58,6 +58,40 @@ TEST(CaptureLive, VispCubeBootstrapsTracksAndMapsTheTable) {
   expectLiveTargets(session, run, seq, 0.03);
 }
 
+// The local adjustment runs on a worker and is taken up a fixed number of frames after its
+// keyframe, never "when it is done": the model is the same whether the frames come back to back
+// (the worker is still at it at take-up, which waits) or 25 ms apart (it is long done).
+TEST(CaptureLive, TheLocalAdjustmentOnAWorkerGivesTheSameModelWhateverTheFrameRate) {
+  const Sequence seq = vispCubeMoving();
+  if (seq.images.size() < 80) GTEST_SKIP() << "visp-cube-moving not in the shared data";
+  CaptureOptions options;
+  ASSERT_GT(options.local_ba_lag_frames, 0);
+  CaptureSession back_to_back(seq.intrinsics, options), paced(seq.intrinsics, options);
+  // Not finished: the final adjustment runs on two threads, whose sums may differ in the last bit.
+  runLive(back_to_back, seq, 56, false);
+  runLive(paced, seq, 56, false, std::chrono::milliseconds(25));
+  EXPECT_GT(back_to_back.localAdjustments(), 5u);
+  EXPECT_EQ(back_to_back.localAdjustments(), paced.localAdjustments());
+  const TexturedModel &a = back_to_back.model(), &b = paced.model();
+  ASSERT_EQ(a.keyframes.size(), b.keyframes.size());
+  ASSERT_EQ(a.vertices.size(), b.vertices.size());
+  ASSERT_EQ(a.triangles.size(), b.triangles.size());
+  for (size_t i = 0; i < a.vertices.size(); ++i) ASSERT_EQ(a.vertices[i], b.vertices[i]) << "vertex " << i;
+  for (size_t i = 0; i < a.keyframes.size(); ++i) {
+    EXPECT_EQ(a.keyframes[i].pose.rotation, b.keyframes[i].pose.rotation) << "keyframe " << i;
+    EXPECT_EQ(a.keyframes[i].pose.translation, b.keyframes[i].pose.translation) << "keyframe " << i;
+  }
+  // In line (lag 0) the adjustment moves the same keyframe before its map growth instead: a
+  // different model, which shows that the comparison above sees the adjustment's timing.
+  options.local_ba_lag_frames = 0;
+  CaptureSession in_line(seq.intrinsics, options);
+  runLive(in_line, seq, 56, false);
+  EXPECT_EQ(in_line.localAdjustments(), 0u);
+  bool differs = in_line.model().vertices.size() != a.vertices.size();
+  for (size_t i = 0; !differs && i < a.vertices.size(); ++i) differs = in_line.model().vertices[i] != a.vertices[i];
+  EXPECT_TRUE(differs);
+}
+
 TEST(CaptureLive, Kitti07FastForwardMotionAndTurns) {
   const Sequence seq = kitti07();
   if (seq.images.size() < 160) GTEST_SKIP() << "kitti07 not in the shared data";

@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 
 #include "algo/capture/bundle_adjustment.h"
+#include "algo/capture/local_adjustment.h"
 #include "algo/capture/mesh_builder.h"
+#include "algo/capture/spare_image.h"
 #include "algo/capture/two_view_geometry.h"
 #include "algo/eval/trajectory.h"
 
@@ -144,9 +146,10 @@ TEST(MeshBuilder, ExtendingAddsNoOverlapAndReusesBorderVertices) {
   EXPECT_GT(meshCoverage(tris, v, WorldToCamera{}, kCamera, mask, 4), 0.25);
 }
 
-TEST(BundleAdjustment, ReducesTheErrorOfAPerturbedProblem) {
-  TexturedModel model;
-  std::vector<Observation> observations;
+namespace {
+
+// Five keyframes seeing 200 points with 0.3 px noise; points and three of the poses perturbed.
+void perturbedProblem(TexturedModel& model, std::vector<Observation>& observations) {
   const auto points = randomPoints(200, 11);
   std::mt19937 rng(2);
   std::normal_distribution<double> pixel_noise(0, 0.3), point_noise(0, 0.03), angle_noise(0, 0.01);
@@ -169,6 +172,14 @@ TEST(BundleAdjustment, ReducesTheErrorOfAPerturbedProblem) {
     pose.rotation = Eigen::AngleAxisd(angle_noise(rng), Eigen::Vector3d::UnitX()).toRotationMatrix() * pose.rotation;
     pose.translation += Eigen::Vector3d(0.01, -0.01, 0.005);
   }
+}
+
+}  // namespace
+
+TEST(BundleAdjustment, ReducesTheErrorOfAPerturbedProblem) {
+  TexturedModel model;
+  std::vector<Observation> observations;
+  perturbedProblem(model, observations);
   BundleOptions options;
   options.fixed_keyframes = 2;  // origin and scale
   const BundleReport report = bundleAdjust(model, observations, options);
@@ -179,6 +190,79 @@ TEST(BundleAdjustment, ReducesTheErrorOfAPerturbedProblem) {
   // Observations referring to missing keyframes are refused, not crashed on.
   observations.push_back({9, 0, Eigen::Vector2d(0, 0)});
   EXPECT_FALSE(bundleAdjust(model, observations).ran);
+}
+
+// The capture's local adjustment on its worker: what takeUp writes is what bundleAdjust gives in
+// line on the same input, and what the frame path added meanwhile (a vertex, a keyframe) and
+// what it must not touch stays as it is.
+TEST(LocalAdjustment, TakesUpWhatBundleAdjustGivesAndLeavesLaterAdditionsAlone) {
+  TexturedModel model;
+  std::vector<Observation> observations;
+  perturbedProblem(model, observations);
+  BundleOptions options;
+  options.window_keyframes = 3;
+  options.max_iterations = 10;
+  options.threads = 1;
+  TexturedModel in_line = model;
+  ASSERT_TRUE(bundleAdjust(in_line, observations, options).ran);
+
+  LocalAdjustmentJob job(options);
+  job.start(model, observations);
+  ASSERT_TRUE(job.started());
+  // The frame path goes on meanwhile: a new vertex and keyframe, more observations.
+  const Eigen::Vector3f added_vertex(0.5f, 0.25f, 3.0f);
+  model.vertices.push_back(added_vertex);
+  Keyframe added;
+  added.intrinsics = kCamera;
+  added.pose = poseAt({0.9, 0.1, 0}, 11);
+  model.keyframes.push_back(added);
+  observations.push_back({5, uint32_t(model.vertices.size() - 1), Eigen::Vector2d(100, 100)});
+  const TexturedModel before = model;
+
+  ASSERT_TRUE(job.takeUp(model));
+  EXPECT_FALSE(job.started());
+  EXPECT_TRUE(job.report().ran);
+  EXPECT_LT(job.report().rms_after_px, job.report().rms_before_px);
+  for (size_t i = 0; i + 1 < model.vertices.size(); ++i) ASSERT_EQ(model.vertices[i], in_line.vertices[i]) << i;
+  for (size_t k = 0; k + 1 < model.keyframes.size(); ++k) {
+    EXPECT_EQ(model.keyframes[k].pose.rotation, in_line.keyframes[k].pose.rotation) << k;
+    EXPECT_EQ(model.keyframes[k].pose.translation, in_line.keyframes[k].pose.translation) << k;
+  }
+  EXPECT_EQ(model.vertices.back(), added_vertex);
+  EXPECT_EQ(model.keyframes.back().pose.translation, before.keyframes.back().pose.translation);
+  // The first two keyframes are outside the window of 3 and stayed put.
+  EXPECT_EQ(model.keyframes[0].pose.translation, before.keyframes[0].pose.translation);
+  EXPECT_EQ(model.keyframes[1].pose.translation, before.keyframes[1].pose.translation);
+  EXPECT_NE(model.keyframes[4].pose.translation, before.keyframes[4].pose.translation);
+  EXPECT_THROW(job.takeUp(model), std::logic_error);
+}
+
+// A copy of a kept frame comes from a buffer made ahead on the worker, owns its pixels, and the
+// next copy gets a buffer of its own.
+TEST(SpareImage, CopiesOwnTheirPixelsAndComeFromTheSpareAfterTheFirst) {
+  SpareImage spare;
+  cv::Mat frame(48, 64, CV_8UC3);
+  cv::randu(frame, 0, 255);
+  const cv::Mat first = spare.copyOf(frame);
+  EXPECT_EQ(spare.spareCopies(), 0u);  // no spare of that size yet: a clone
+  EXPECT_EQ(cv::norm(first, frame, cv::NORM_INF), 0);
+  frame.setTo(cv::Scalar(7, 8, 9));
+  const cv::Mat second = spare.copyOf(frame);
+  EXPECT_EQ(spare.spareCopies(), 1u);
+  EXPECT_EQ(cv::norm(second, frame, cv::NORM_INF), 0);
+  EXPECT_GT(cv::norm(first, frame, cv::NORM_INF), 0) << "the first copy kept its own pixels";
+  EXPECT_NE(first.data, frame.data);
+  EXPECT_NE(second.data, frame.data);
+  EXPECT_NE(second.data, first.data);
+  const cv::Mat third = spare.copyOf(frame);
+  EXPECT_EQ(spare.spareCopies(), 2u);
+  EXPECT_NE(third.data, second.data);
+  // Another size: a clone again, then spares of that size.
+  const cv::Mat grey(10, 12, CV_8UC1, cv::Scalar(3));
+  EXPECT_EQ(cv::norm(spare.copyOf(grey), grey, cv::NORM_INF), 0);
+  EXPECT_EQ(spare.spareCopies(), 2u);
+  EXPECT_EQ(cv::norm(spare.copyOf(grey), grey, cv::NORM_INF), 0);
+  EXPECT_EQ(spare.spareCopies(), 3u);
 }
 
 TEST(Trajectory, SimilarityAlignmentRecoversAKnownTransform) {

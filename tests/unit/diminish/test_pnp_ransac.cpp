@@ -1,4 +1,4 @@
-// EPnP and its RANSAC (algo/diminish/pnp_ransac.h) against exact synthetic projections, against
+// EPnP and its RANSAC (algo/core/pnp_ransac.h) against exact synthetic projections, against
 // OpenCV's EPnP on noisy ones, and with outliers; degenerate input is refused.
 #include <cmath>
 #include <cstdio>
@@ -10,7 +10,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 
-#include "algo/diminish/pnp_ransac.h"
+#include "algo/core/pnp_ransac.h"
 
 using namespace diminish;
 

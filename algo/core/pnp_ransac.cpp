@@ -1,4 +1,4 @@
-#include "algo/diminish/pnp_ransac.h"
+#include "algo/core/pnp_ransac.h"
 
 #include <algorithm>
 #include <cmath>
