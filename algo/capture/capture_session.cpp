@@ -11,6 +11,7 @@
 
 #include "algo/capture/two_view_geometry.h"
 #include "algo/core/numbers.h"
+#include "algo/core/stage_clock.h"
 
 namespace diminish {
 
@@ -25,14 +26,6 @@ double axisAngleDeg(const WorldToCamera& a, const WorldToCamera& b) {
   return std::acos(std::clamp(a.opticalAxis().dot(b.opticalAxis()), -1.0, 1.0)) / kDegree;
 }
 
-// Milliseconds since `since`, which moves to now.
-double msSince(std::chrono::steady_clock::time_point& since) {
-  const auto now = std::chrono::steady_clock::now();
-  const double ms = std::chrono::duration<double, std::milli>(now - since).count();
-  since = now;
-  return ms;
-}
-
 // ", zoomed 1.00-1.30x" when the keyframes' focal lengths differ, else nothing.
 std::string zoomWords(const RotationSweepTracker& sweep) {
   if (sweep.zoomRange() < 1.01) return "";
@@ -41,8 +34,8 @@ std::string zoomWords(const RotationSweepTracker& sweep) {
 }
 
 // Tracking the model points (and map growth's candidates): a 17 px window instead of the
-// bootstrap's 21 and a backward check without coarse levels, 4.5 -> 2.5 ms of LK a frame at
-// 640x480 on the synthetic capture with the same ATE (docs/capture.md).
+// bootstrap's 21 and a backward check without coarse levels (it starts where the track began):
+// LK 4.5-6.6 -> 2.3-2.6 ms a frame on the synthetic 640x480 capture (docs/capture.md).
 CaptureOptions trackingLkOptions(CaptureOptions options) {
   options.lk_window_px = options.tracking_lk_window_px;
   options.lk_backward_levels = 1;

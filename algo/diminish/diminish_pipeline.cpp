@@ -10,6 +10,7 @@
 
 #include "algo/core/allocator_tuning.h"
 #include "algo/core/background_job.h"
+#include "algo/core/stage_clock.h"
 #include "algo/diminish/roi.h"
 #include "algo/diminish/scene_up.h"
 
@@ -28,13 +29,6 @@ const char* toString(DiminishState state) {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double msSince(Clock::time_point& mark) {
-  const Clock::time_point now = Clock::now();
-  const double ms = std::chrono::duration<double, std::milli>(now - mark).count();
-  mark = now;
-  return ms;
-}
 
 CameraIntrinsics checkedCamera(const CameraIntrinsics& camera) {
   const std::string why = camera.validationError();

@@ -9,9 +9,10 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/core/pnp_ransac.h"
+#include "algo/core/stage_clock.h"
 #include "algo/core/zoom_fit.h"
 #include "algo/diminish/mesh_depth.h"
-#include "algo/core/pnp_ransac.h"
 
 namespace diminish {
 
@@ -25,13 +26,6 @@ CaptureOptions lkOptionsFrom(const TrackingOptions& o) {
   c.max_photometric_error = o.max_photometric_error;
   c.max_forward_backward_px = o.max_forward_backward_px;
   return c;
-}
-
-double msSince(std::chrono::steady_clock::time_point& since) {
-  const auto now = std::chrono::steady_clock::now();
-  const double ms = std::chrono::duration<double, std::milli>(now - since).count();
-  since = now;
-  return ms;
 }
 
 bool samePose(const WorldToCamera& a, const WorldToCamera& b) {

@@ -44,7 +44,6 @@ struct LiveFigures {
   int64_t bootstrap = -1;
   size_t keyframes = 0, vertices = 0, tracked = 0;
   double coverage = 0, median_error = 0, ate = 0, ate_relative = 0, path = 0, ba_before = 0, ba_after = 0;
-  std::vector<double> tracking_ms;
   std::vector<CaptureStageTimes> stages;  // per tracked frame
   size_t local_adjustments = 0, local_adjustment_waits = 0;
 };
@@ -63,12 +62,8 @@ LiveFigures runLive(const LiveSequence& seq, CaptureOptions options, bool paced)
     frame.timestamp_ns = int64_t(i) * 33'333'333;
     if (paced) std::this_thread::sleep_until(first + std::chrono::nanoseconds(frame.timestamp_ns));
     const bool tracking = session.state() != CaptureState::Bootstrapping;
-    const auto begin = std::chrono::steady_clock::now();
     const CaptureProgress progress = session.feed(frame);
-    if (tracking) {
-      f.tracking_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - begin).count());
-      f.stages.push_back(progress.stage_ms);
-    }
+    if (tracking) f.stages.push_back(progress.stage_ms);
   }
   f.bootstrap = session.bootstrapFrame();
   f.tracked = session.trackedFrames();
@@ -148,7 +143,11 @@ Row liveRow(const std::string& name, const LiveSequence& seq, const CaptureOptio
   row.error = fixed(grown.median_error, 2);
   if (!seq.reference.empty()) row.ate = fixed(grown.ate, 4) + " (" + fixed(100 * grown.ate_relative, 2) + "%)";
   row.ba = fixed(grown.ba_before, 2) + " -> " + fixed(grown.ba_after, 2);
-  if (with_cost) row.cost = medianAndP99(grown.tracking_ms);
+  if (with_cost) {
+    std::vector<double> totals;
+    for (const CaptureStageTimes& t : grown.stages) totals.push_back(t.total);
+    row.cost = medianAndP99(totals);
+  }
   if (stages) *stages = grown.stages;
   if (waits) *waits = "local adjustments on the worker: " + std::to_string(grown.local_adjustments) +
                      ", waited for at take-up: " + std::to_string(grown.local_adjustment_waits);
