@@ -72,7 +72,7 @@ struct DiminishOptions {
   bool background_relocalization = false;
   // A relocalized frame joins the next relocalizations as one more keyframe
   // (Relocalizer::rememberRegisteredFrame): stills far from the model's keyframes chain from the
-  // last view found.
+  // last view found, where the keyframes alone find nothing.
   bool remember_relocalized_frames = true;
   // Stale model: in the ring around the ROI, the fraction of textured pixels whose local
   // correlation with the IBR is lost (RoiCompositor::Residual::structure_change; blind to

@@ -602,8 +602,12 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
   }
 
   // ---- A frame registered since, as one more keyframe: ratio-test matches to its points ----
+  // Only when the model's keyframes alone give no pose: the chain reaches views they cannot
+  // (stills several steps from a keyframe), but each link passes its error on, and along a video
+  // the links pile up (KITTI-07 under light, every frame preferring the last: 0.53 degrees at
+  // one frame, 1.08 eleven frames later).
   bool through_registered = false;
-  if (!registered_.points.empty()) {
+  if (!registered_.points.empty() && !result.ok) {
     knn_.clear();
     cv::BFMatcher(binary() ? cv::NORM_HAMMING : cv::NORM_L2).knnMatch(descriptors_, registered_.descriptors, knn_, 2);
     object_.clear();
@@ -663,10 +667,12 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
     }
     // A pose the close solve does not confirm needs more support: on dino such poses were right
     // with 74 and 81 inliers and 1.3 degrees wrong with 33.
-    if (options_.relocalization_final_px > 0 && !confirmed && result.ok &&
-        result.inliers < options_.relocalization_unconfirmed_min_inliers) {
-      result.ok = false;
-      result.failure = "too few inliers for a pose the close solve does not confirm";
+    if (options_.relocalization_final_px > 0 && !confirmed) {
+      result.confirmed = false;
+      if (result.ok && result.inliers < options_.relocalization_unconfirmed_min_inliers) {
+        result.ok = false;
+        result.failure = "too few inliers for a pose the close solve does not confirm";
+      }
     }
   }
   times_.guided = lap();

@@ -91,6 +91,9 @@ struct TrackingResult {
   double inlier_ratio = 0, rms_px = 0;
   const char* failure = "";  // why not ok: a static string (no per-frame allocation)
   int keyframe = -1;         // relocalization: the keyframe that matched
+  // Relocalization: the close solve (relocalization_final_px) agreed with the pose, or there was
+  // none to ask. An unconfirmed pose may be right, but is not solid enough to chain from.
+  bool confirmed = true;
   double focal_scale = 1;    // a zoom: the live focal length over the one tracked with (PoseSolver::setFitZoom)
 };
 

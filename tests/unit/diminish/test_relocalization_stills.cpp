@@ -18,6 +18,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "algo/capture/offline_build.h"
+#include "algo/diminish/mesh_depth.h"
 #include "algo/diminish/relocalizer.h"
 #include "config/settings.h"
 #include "hal/camera/datasets/readers.h"
@@ -169,4 +170,46 @@ TEST(RelocalizationStills, DinoFromScratchFarFromKeyframes) {
   // Measured: 15-16 of 18 (80% is the target for this untextured object); views 38-40
   // (a side no neighbouring keyframe sees enough of) find 11-23 matches.
   EXPECT_GE(r.accepted, (r.attempts * 4 + 4) / 5);
+}
+
+// A remembered frame is the way to views the model's keyframes cannot reach, not a preference:
+// where the model alone finds a pose, that pose is taken, so an error in the remembered frame
+// (an accepted pose a fraction of a degree off) does not pass on to the next frame, and along a
+// video the errors of one link after another do not pile up (KITTI-07 under light drifted from
+// 0.53 to 1.08 degrees in eleven frames when every frame preferred the last one found). Here
+// templeRing's view 21, found, is remembered at a pose 2 degrees wrong; view 22, one ring step
+// on, must still come out right.
+TEST(RelocalizationStills, AWrongRememberedFrameDoesNotLeadAFrameTheModelFinds) {
+  const auto dataset = hal::readMiddlebury(sharedData("templeRing"));
+  if (!dataset) GTEST_SKIP() << "templeRing not in the shared data (" << sharedData("templeRing") << ")";
+  std::vector<cv::Mat> images;
+  for (const auto& v : dataset->views) images.push_back(cv::imread(v.image_path.string(), cv::IMREAD_COLOR));
+  std::vector<PosedImage> training;
+  for (int i = 0; i < int(images.size()); ++i)
+    if (i < 20 || i > 25)
+      training.push_back({images[size_t(i)], *dataset->intrinsicsOf(size_t(i)), *dataset->views[size_t(i)].ground_truth, 0,
+                          dataset->views[size_t(i)].name});
+  const OfflineResult built = buildFromPosedImages(training, loadSettings("").capture);
+  ASSERT_TRUE(built.message.empty()) << built.message;
+  Relocalizer relocalizer{TrackingOptions{}};
+  relocalizer.build(built.model);
+
+  const auto grey = [&](int i) {
+    cv::Mat g;
+    cv::cvtColor(images[size_t(i)], g, cv::COLOR_BGR2GRAY);
+    return g;
+  };
+  const CameraIntrinsics& view = *dataset->intrinsicsOf(21);
+  const TrackingResult found_21 = relocalizer.relocalize(grey(21), view, cv::Mat());
+  ASSERT_TRUE(found_21.ok) << found_21.failure;
+  // Turned 2 degrees about its own centre: the remembered points sit where the wrong camera's
+  // rays meet the model, all consistent with that wrong pose.
+  const Eigen::Matrix3d turn = Eigen::AngleAxisd(2.0 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const WorldToCamera wrong = WorldToCamera::fromRt(turn * found_21.pose.rotation, turn * found_21.pose.translation);
+  relocalizer.rememberRegisteredFrame(wrong, renderMeshDepth(built.model, wrong, view), view, cv::Mat());
+
+  const WorldToCamera& truth = *dataset->views[22].ground_truth;
+  const TrackingResult found_22 = relocalizer.relocalize(grey(22), *dataset->intrinsicsOf(22), cv::Mat());
+  ASSERT_TRUE(found_22.ok) << found_22.failure;
+  EXPECT_LE(rotationErrorDeg(found_22.pose, truth), kMaxRotationDeg) << "view 22 followed the wrong remembered view 21";
 }
