@@ -106,6 +106,7 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
       view_(calibrated_view_),
       undistorter_(camera_),
       tracker_(options.tracking),
+      match_tracker_(options.tracking),
       relocalizer_(options.tracking),
       photometric_(options.photometric) {
   const TexturedModel& m = checkedModel(model_);
@@ -122,8 +123,12 @@ DiminishPipeline::DiminishPipeline(std::shared_ptr<const TexturedModel> model, c
   // A pan-tilt camera may zoom as well (a pan-tilt-zoom head): the zoom is tracked with the
   // rotation. A still camera's is not: the zoom fitted to the noise of the still ViSP cube cost its
   // ellipse 0.66 dB, and a still camera whose lens was turned needs a new capture anyway.
-  if (m.metadata.camera_motion != "parallax") tracker_.setFixedCentre(m.keyframes.front().pose.cameraCentre());
-  tracker_.setFitZoom(m.metadata.camera_motion == "rotation");
+  for (SynthesisTracker* t : {&tracker_, &match_tracker_}) {
+    if (m.metadata.camera_motion != "parallax") t->setFixedCentre(m.keyframes.front().pose.cameraCentre());
+    t->setFitZoom(m.metadata.camera_motion == "rotation");
+  }
+  match_pixels_.reserve(size_t(std::max(options.tracking.sift_features, options.tracking.max_corners)) * 2);
+  match_points_.reserve(match_pixels_.capacity());
   int f = options.tracking_downscale;
   if (f == 0) {
     f = 1;
@@ -219,6 +224,7 @@ void DiminishPipeline::reset() {
   waitRelocalization();
   relocalization_started_ = false;  // what it finds is for a pose forgotten now
   have_pose_ = false;
+  matches_ready_ = false;
   state_ = enabled_ ? DiminishState::Relocalizing : DiminishState::Off;
   ibr_.frame = -1;
   restartStaleCheck();
@@ -234,6 +240,7 @@ void DiminishPipeline::setEnabled(bool enabled) {
   relocalization_started_ = false;
   enabled_ = enabled;
   have_pose_ = false;
+  matches_ready_ = false;
   ibr_.frame = -1;
   restartStaleCheck();
   relocalizer_.forgetRegisteredFrame();
@@ -289,6 +296,32 @@ void DiminishPipeline::waitTrackingReference() {
   if (reference_job_) reference_job_->wait();
 }
 
+void DiminishPipeline::prepareMatchReference(const cv::Mat& frame, const CameraIntrinsics& view) {
+  matches_ready_ = false;
+  if (!options_.track_matches_when_sparse) return;
+  // The relocalizer's matches that agree with its pose as closely as its close solve asks
+  // (relocalization_final_px: within tracking's 3 px gate, the loose ones made LK's poses drift,
+  // 0.55 degrees in 11 KITTI frames against 0.3), moved to the tracking scale (OpenCV's pixel
+  // centres).
+  relocalizer_.matchesAt(pose_, view, options_.tracking.relocalization_final_px, match_pixels_, match_points_);
+  // At most as many as tracking by synthesis takes corners (LK's cost is per point), every n-th
+  // so that they stay spread over the frame.
+  const size_t wanted = size_t(std::max(options_.tracking.max_corners, options_.tracking.min_inliers));
+  const size_t stride = (match_points_.size() + wanted - 1) / std::max<size_t>(1, wanted);
+  size_t kept = 0;
+  const float f = float(options_.tracking_downscale);
+  for (size_t i = 0; stride > 0 && i < match_points_.size(); i += stride, ++kept) {
+    const cv::Point2f& p = match_pixels_[i];
+    match_pixels_[kept] = cv::Point2f((p.x + 0.5f) / f - 0.5f, (p.y + 0.5f) / f - 0.5f);
+    match_points_[kept] = match_points_[i];
+  }
+  match_pixels_.resize(kept);
+  match_points_.resize(kept);
+  if (int(match_points_.size()) < options_.tracking.min_inliers) return;
+  match_tracker_.prepareFromPoints(frame, cv::Size(track_view_.width, track_view_.height), pose_, match_pixels_, match_points_);
+  matches_ready_ = true;
+}
+
 bool DiminishPipeline::track(TrackingResult& result) {
   waitTrackingReference();
   result = tracker_.trackPrepared(live_grey_, view_);
@@ -297,6 +330,7 @@ bool DiminishPipeline::track(TrackingResult& result) {
 
 void DiminishPipeline::losePose() {
   have_pose_ = false;
+  matches_ready_ = false;
   state_ = DiminishState::Relocalizing;
   stale_run_ = fresh_run_ = 0;  // the stale-model check starts over with the next pose
 }
@@ -318,7 +352,9 @@ void DiminishPipeline::relocalizeInBackground(DiminishFrameResult& result) {
       compositor_.buildMask(rois_, pose_, view_);
       compositor_.mask().copyTo(previous_exclude_);
       startTrackingReference();
-      if (options_.remember_relocalized_frames)  // the worker is idle: the relocalizer is ours
+      // The worker is idle: the relocalizer is ours.
+      prepareMatchReference(relocalization_grey_, relocalization_view_);
+      if (options_.remember_relocalized_frames)
         relocalizer_.rememberRegisteredFrame(ibr_.pose, ibr_.depth, ibr_.intrinsics, compositor_.mask());
       have_pose_ = true;
       result.relocalized = true;
@@ -370,6 +406,16 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
 
   // Geometric registration (4.1): track by synthesis from the last IBR image, else relocalize.
   bool tracked = have_pose_ && ibr_.valid() && track(result.tracking);
+  // Live, too few corners in the IBR (it covers little of the frame): the points the last
+  // relocalization matched, tracked from the frame it saw (track_matches_when_sparse).
+  if (!tracked && have_pose_ && matches_ready_ && result.tracking.corners < options_.tracking.min_inliers) {
+    const TrackingResult by_matches = match_tracker_.trackPrepared(live_grey_, view_);
+    if (by_matches.ok) {
+      result.tracking = by_matches;
+      result.tracked_matches = tracked = true;
+    }
+  }
+  matches_ready_ = false;  // one frame per reference
   result.times.tracking = msSince(mark);
   if (have_pose_ && ibr_.valid()) result.times.tracking_reference = tracker_.lastTimes().reference_ms;
   if (!tracked && relocalization_job_) {
@@ -397,6 +443,7 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
       renderer_.prefetch(result.tracking.pose, view_);
       tracked = true;
       result.relocalized = true;
+      result.tracked_matches = false;
     }
     result.times.relocalization = msSince(mark);
   }
@@ -418,6 +465,7 @@ DiminishFrameResult DiminishPipeline::process(const ImageFrame& frame, cv::Mat& 
   compositor_.buildMask(rois_, pose_, view_);
   compositor_.mask().copyTo(previous_exclude_);
   startTrackingReference();  // for the next frame; it reads ibr_ and previous_exclude_, as the rest of this frame does
+  if (result.tracked_matches) matches_ready_ = match_tracker_.rearm(pose_);  // the same points for the next frame
   // A relocalized frame joins the next relocalizations as one more keyframe (stills: the next
   // view is one step from it and may be several from the model's keyframes), at the model's depth
   // drawn at its pose, without the features on the object.

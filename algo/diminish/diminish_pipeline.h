@@ -70,6 +70,15 @@ struct DiminishOptions {
   // turns it on): in line, in the same frame, so that offline output (run, eval) does not depend
   // on timing. Live video only: it skips the doubtful-track check (a still far from the last).
   bool background_relocalization = false;
+  // background_relocalization: when the IBR gives tracking too few corners (a model that covers
+  // little of the frame: KITTI-07's street, a tenth of it), frames are tracked from the points
+  // the last relocalization matched, each frame from the frame the relocalization saw
+  // (SynthesisTracker::prepareFromPoints), until too few of them follow and the next
+  // relocalization starts. Without it such a model is never diminished live: every frame fails
+  // tracking and starts a relocalization whose pose is one frame late. In line, a relocalization
+  // per frame is more accurate than these points (diminish eval, KITTI-07: 12.85 / 14.06 dB
+  // against 12.60 / 13.65), and it is used instead.
+  bool track_matches_when_sparse = true;
   // A relocalized frame joins the next relocalizations as one more keyframe
   // (Relocalizer::rememberRegisteredFrame): stills far from the model's keyframes chain from the
   // last view found, where the keyframes alone find nothing.
@@ -105,6 +114,7 @@ struct DiminishFrameResult {
   bool relocalized = false; // the pose came from the keyframes this frame (background_relocalization:
                             // the pose found for an earlier frame was taken up; this one has none)
   bool relocalization_pending = false;  // background_relocalization: one runs on the worker after this frame
+  bool tracked_matches = false;  // tracked from the last relocalization's matches (track_matches_when_sparse), not the IBR
   std::optional<WorldToCamera> pose;
   double focal_scale = 1;  // the live camera's focal length over the calibration's (a zoom: rotation-only models)
   TrackingResult tracking;
@@ -193,6 +203,15 @@ class DiminishPipeline {
   ImageUndistorter undistorter_;
   IbrRenderer renderer_;
   SynthesisTracker tracker_;
+  // track_matches_when_sparse: its reference is the frame the last relocalization saw and its
+  // matches, prepared on the frame thread when the pose is taken up (matches_ready_).
+  SynthesisTracker match_tracker_;
+  bool matches_ready_ = false;
+  std::vector<cv::Point2f> match_pixels_;  // at the tracking scale (reserved)
+  std::vector<cv::Point3f> match_points_;
+  // After a relocalization's pose is taken up: its matches in `frame` (seen through `view`)
+  // become match_tracker_'s reference.
+  void prepareMatchReference(const cv::Mat& frame, const CameraIntrinsics& view);
   Relocalizer relocalizer_;
   RoiCompositor compositor_;
   PhotometricRegistration photometric_;

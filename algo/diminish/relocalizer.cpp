@@ -679,6 +679,22 @@ TrackingResult Relocalizer::relocalize(const cv::Mat& live_grey, const CameraInt
   return result;
 }
 
+void Relocalizer::matchesAt(const WorldToCamera& pose, const CameraIntrinsics& live_view, double max_px,
+                            std::vector<cv::Point2f>& pixels, std::vector<cv::Point3f>& points) const {
+  pixels.clear();
+  points.clear();
+  const double max2 = max_px * max_px;
+  for (size_t i = 0; i < object_.size() && i < image_.size(); ++i) {
+    const Eigen::Vector3d c = pose.apply(Eigen::Vector3d(object_[i].x, object_[i].y, object_[i].z));
+    if (!(c.z() > 0)) continue;
+    const double du = live_view.fx * c.x() / c.z() + live_view.cx - image_[i].x;
+    const double dv = live_view.fy * c.y() / c.z() + live_view.cy - image_[i].y;
+    if (!(du * du + dv * dv <= max2)) continue;
+    pixels.push_back(image_[i]);
+    points.push_back(object_[i]);
+  }
+}
+
 void Relocalizer::rememberRegisteredFrame(const WorldToCamera& pose, const cv::Mat& depth, const CameraIntrinsics& depth_view,
                                           const cv::Mat& exclude) {
   registered_.points.clear();

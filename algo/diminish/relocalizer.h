@@ -82,6 +82,12 @@ class Relocalizer {
                                const cv::Mat& exclude);
   void forgetRegisteredFrame() { registered_.points.clear(); }
 
+  // The last relocalize()'s matches (the last solve's: the guided search's when it ran) that
+  // `pose` projects within `max_px` of their live feature: the feature's pixel (in the frame given
+  // to relocalize(), seen through `live_view`) and the point's world position. Replaces both.
+  void matchesAt(const WorldToCamera& pose, const CameraIntrinsics& live_view, double max_px,
+                 std::vector<cv::Point2f>& pixels, std::vector<cv::Point3f>& points) const;
+
   // Where the last relocalize() spent its time (milliseconds), for bench reloc.
   struct Times {
     double features = 0, retrieval = 0, first_pose = 0, guided = 0;

@@ -360,6 +360,53 @@ void SynthesisTracker::prepareReference(const cv::Mat& ibr_colour, const cv::Mat
   reference_times_.reference_ms = std::chrono::duration<double, std::milli>(clock - begin).count();
 }
 
+void SynthesisTracker::prepareFromPoints(const cv::Mat& grey, cv::Size size, const WorldToCamera& pose,
+                                         const std::vector<cv::Point2f>& pixels, const std::vector<cv::Point3f>& points) {
+  auto begin = std::chrono::steady_clock::now();
+  reference_ = {};
+  reference_.pose = pose;
+  reference_.size = size;
+  reference_.ready = true;  // failed or not: the next frame reports it
+  reference_times_ = {};
+  corners_.clear();
+  lifted_.clear();
+  tracked_.clear();
+  const int factor = size.width > 0 ? grey.cols / size.width : 0;
+  if (grey.type() != CV_8UC1 || factor < 1 || grey.cols != factor * size.width || grey.rows != factor * size.height) {
+    reference_.failure = "the points' frame is not a CV_8UC1 image at the tracking size times an integer";
+    return;
+  }
+  if (pixels.size() != points.size()) {
+    reference_.failure = "as many pixels as points are needed";
+    return;
+  }
+  if (factor > 1) {
+    cv::resize(grey, ibr_grey_, size, 0, 0, cv::INTER_AREA);
+  } else {
+    grey.copyTo(ibr_grey_);
+  }
+  for (size_t i = 0; i < pixels.size(); ++i) {
+    const cv::Point2f& p = pixels[i];
+    if (p.x < 0 || p.y < 0 || p.x > float(size.width - 1) || p.y > float(size.height - 1)) continue;
+    corners_.push_back(p);
+    lifted_.push_back(points[i]);
+  }
+  reference_.corners = int(corners_.size());
+  if (reference_.corners < options_.min_inliers) {
+    reference_.failure = "too few points to track";
+  } else {
+    ibr_pyramid_.build(ibr_grey_, lk_options_);
+  }
+  reference_times_.reference_ms = msSince(begin);
+}
+
+bool SynthesisTracker::rearm(const WorldToCamera& pose) {
+  if (reference_.failure || reference_.corners == 0 || corners_.empty()) return false;
+  reference_.pose = pose;
+  reference_.ready = true;
+  return true;
+}
+
 TrackingResult SynthesisTracker::trackPrepared(const cv::Mat& live_grey, const CameraIntrinsics& live_view) {
   TrackingResult result;
   times_ = reference_times_;

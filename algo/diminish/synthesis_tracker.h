@@ -136,6 +136,18 @@ class SynthesisTracker {
                         const WorldToCamera& previous_pose, const cv::Mat& exclude);
   TrackingResult trackPrepared(const cv::Mat& live_grey, const CameraIntrinsics& live_view);
 
+  // A reference of given points instead of the IBR's corners, for a model whose drawing covers
+  // too little of the frame to give corners (KITTI-07's street: a tenth of it) while the last
+  // pose came with matches spread over the frame (a relocalization's). `grey` (CV_8UC1) is the frame the points were seen in, at
+  // `size` times an integer; per point, its pixel at `size`'s scale and its world position;
+  // `pose` is the frame's. Then trackPrepared() as after prepareReference().
+  void prepareFromPoints(const cv::Mat& grey, cv::Size size, const WorldToCamera& pose,
+                         const std::vector<cv::Point2f>& pixels, const std::vector<cv::Point3f>& points);
+  // The reference of the last prepareFromPoints() again, for one more frame, predicted from
+  // `pose` (the last frame's): the points are tracked from the frame they were seen in, not
+  // chained frame to frame, so LK's drift does not add up. False when there is none.
+  bool rearm(const WorldToCamera& pose);
+
   // Forgets the motion used for prediction.
   void reset() { have_last_ = false; }
   // See PoseSolver::setFixedCentre.

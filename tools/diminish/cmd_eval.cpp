@@ -63,7 +63,7 @@ struct MethodTally {
 void logFrame(const char* method, const PreparedBlock& p, size_t j, const DiminishFrameResult& f) {
   const TrackingResult& t = f.tracking;
   std::fprintf(stderr, "eval: %s: %-16s frame %lld: %-12s%s corners %d tracked %d inliers %d rms %.2f", p.name.c_str(), method,
-               (long long)p.held[j], toString(f.state), f.relocalized ? (t.confirmed ? " relocalized" : " relocalized (unconfirmed)") : "", t.corners, t.tracked, t.inliers,
+               (long long)p.held[j], toString(f.state), f.relocalized ? (t.confirmed ? " relocalized" : " relocalized (unconfirmed)") : f.tracked_matches ? " by matches" : "", t.corners, t.tracked, t.inliers,
                t.rms_px);
   if (f.pose) {
     const WorldToCamera& r = p.held_poses[j];

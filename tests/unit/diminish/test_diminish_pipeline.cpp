@@ -4,6 +4,7 @@
 // that changed since the capture, diminishing switched off.
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <string>
 #include <memory>
 #include <optional>
@@ -13,6 +14,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/capture/capture_session.h"
 #include "algo/capture/offline_build.h"
 #include "algo/diminish/diminish_pipeline.h"
 #include "algo/diminish/roi.h"
@@ -486,5 +488,72 @@ TEST(DiminishStills, ARelocalizedViewLeadsToTheNextOne) {
     const double centre = (view_38->cameraCentre() - truth.cameraCentre()).norm() / depth;
     EXPECT_LE(rotation_deg, 1.0);
     EXPECT_LE(centre, 0.02);
+  }
+}
+
+// Live on a model that covers little of the frame: KITTI-07's street, captured on frames 60-159,
+// drawn at the held-out frames 48-59 covers a tenth of the image, too little for tracking by
+// synthesis (3-12 corners of the 30 it needs). Live, a relocalization runs on a worker and its
+// pose is for a frame already gone; the next frame must track from there, so without another
+// way to track, every frame fails, starts a relocalization and passes through: the model is never
+// diminished. The points the relocalization matched, tracked from the frame it saw, carry the
+// pose instead. Each relocalization here finishes before the next frame (waitRelocalization):
+// the case most favourable to the pipeline without them.
+TEST(DiminishLive, ASparseModelIsTrackedFromTheRelocalizationsMatches) {
+  std::vector<std::filesystem::path> files;
+  const std::filesystem::path dir = std::string(DIMINISH_SHARED_DIR) + "/data/kitti07/image_0";
+  if (std::filesystem::is_directory(dir))
+    for (const auto& entry : std::filesystem::directory_iterator(dir))
+      if (entry.path().extension() == ".png") files.push_back(entry.path());
+  std::sort(files.begin(), files.end());
+  if (files.size() < 160) GTEST_SKIP() << "kitti07 not in the shared data (" << dir << ")";
+  if (const Result<void> current = gpuContext().makeCurrent(); !current) GTEST_SKIP() << current.error();
+  const CameraIntrinsics camera = CameraIntrinsics::pinhole(1226, 370, 707.0912, 707.0912, 601.8873, 183.1104);
+  const auto frame = [&](int i) {
+    ImageFrame f;
+    f.image = cv::imread(files[size_t(i)].string(), cv::IMREAD_UNCHANGED);
+    f.sequence = uint64_t(i);
+    f.source_index = i;
+    return f;
+  };
+  CaptureSession session(camera, loadSettings("").capture);
+  for (int i = 60; i < 160; ++i) session.feed(frame(i));
+  session.finish();
+  ASSERT_GT(session.model().keyframes.size(), 10u);
+  const auto model = std::make_shared<const TexturedModel>(session.model());
+  Relocalizer inline_relocalizer{TrackingOptions{}};  // each frame's own pose, to compare with
+  inline_relocalizer.build(*model);
+
+  for (const bool matches : {false, true}) {
+    DiminishOptions options;
+    options.background_relocalization = true;
+    options.track_matches_when_sparse = matches;
+    DiminishPipeline pipeline(model, camera, options, RenderSettings{});
+    cv::Mat out;
+    int posed = 0, by_matches = 0, relocalized = 0;
+    for (int i = 48; i < 60; ++i) {
+      const ImageFrame f = frame(i);
+      const DiminishFrameResult r = pipeline.process(f, out);
+      pipeline.waitRelocalization();
+      relocalized += r.relocalized;
+      if (!r.pose) continue;
+      ++posed;
+      by_matches += r.tracked_matches;
+      cv::Mat grey = f.image;
+      const TrackingResult own = inline_relocalizer.relocalize(grey, camera, cv::Mat());
+      ASSERT_TRUE(own.ok) << "frame " << i << ": " << own.failure;
+      EXPECT_LE(rotationAngleBetween(r.pose->rotation, own.pose.rotation) * 180 / M_PI, 1.0) << "frame " << i;
+      EXPECT_LE((r.pose->cameraCentre() - own.pose.cameraCentre()).norm(), 0.05) << "frame " << i << " (median depth 1)";
+    }
+    std::printf("track_matches_when_sparse %d: %d of 12 frames posed, %d by matches, %d relocalizations taken up\n",
+                int(matches), posed, by_matches, relocalized);
+    if (!matches) {
+      // If this starts to fail, tracking by synthesis holds on this model and the test no longer
+      // shows what the matches are for.
+      EXPECT_EQ(posed, 0) << "frames posed without the matches";
+      continue;
+    }
+    EXPECT_GE(by_matches, 8) << "frames tracked by the relocalization's matches";
+    EXPECT_EQ(by_matches, posed);
   }
 }

@@ -758,6 +758,59 @@ TEST_F(CubeTracking, RelocalizesFramesAndRefusesUnrelatedContent) {
   EXPECT_TRUE(masked.ok) << masked.failure;
 }
 
+// The points a relocalization matched, as a tracker's reference instead of the IBR's corners
+// (DiminishOptions::track_matches_when_sparse: for models that cover too little of the frame):
+// relocalized at frame 30, the next eight frames are tracked from frame 30 itself (rearm), and
+// every pose agrees with COLMAP as the relocalizer's own do.
+TEST_F(CubeTracking, TracksFromARelocalizationsMatches) {
+  const CubeModel& m = cubeModel();
+  const UndistortedVideo video = undistortedFrames(m.video);
+  Relocalizer relocalizer{TrackingOptions{}};
+  relocalizer.build(m.model);
+  std::vector<WorldToCamera> colmap_at_keyframes, keyframe_poses;
+  for (const Keyframe& kf : m.model.keyframes) {
+    colmap_at_keyframes.push_back(m.video.reference.at(kf.timestamp_ns / kFrameIntervalNs).inverse());
+    keyframe_poses.push_back(kf.pose);
+  }
+  const eval::Similarity colmap_to_model = alignPoses(colmap_at_keyframes, keyframe_poses);
+
+  SynthesisTracker tracker{TrackingOptions{}};
+  EXPECT_FALSE(tracker.rearm(WorldToCamera{})) << "nothing prepared yet";
+  const TrackingResult found = relocalizer.relocalize(video.frames[30], video.pinhole, cv::Mat());
+  ASSERT_TRUE(found.ok) << found.failure;
+  std::vector<cv::Point2f> pixels;
+  std::vector<cv::Point3f> points;
+  relocalizer.matchesAt(found.pose, video.pinhole, 1.5, pixels, points);
+  ASSERT_GE(points.size(), 30u);
+  const cv::Size size(video.pinhole.width, video.pinhole.height);
+
+  // Bad input: a frame not at the tracking size times an integer; fewer pixels than points.
+  tracker.prepareFromPoints(video.frames[30](cv::Rect(0, 0, size.width - 1, size.height)), size, found.pose, pixels, points);
+  EXPECT_FALSE(tracker.trackPrepared(video.frames[31], video.pinhole).ok);
+  tracker.prepareFromPoints(video.frames[30], size, found.pose, std::vector<cv::Point2f>(pixels.begin(), pixels.end() - 1),
+                            points);
+  EXPECT_FALSE(tracker.trackPrepared(video.frames[31], video.pinhole).ok);
+  EXPECT_FALSE(tracker.rearm(found.pose)) << "a failed reference is not tracked from again";
+
+  tracker.prepareFromPoints(video.frames[30], size, found.pose, pixels, points);
+  WorldToCamera pose = found.pose;
+  int tracked = 0;
+  for (int frame = 31; frame <= 38; ++frame) {
+    if (frame > 31) ASSERT_TRUE(tracker.rearm(pose));
+    const TrackingResult r = tracker.trackPrepared(video.frames[frame], video.pinhole);
+    if (!r.ok) break;
+    ++tracked;
+    pose = r.pose;
+    const WorldToCamera colmap = transformed(m.video.reference.at(frame).inverse(), colmap_to_model);
+    const double rotation = rotationErrorDeg(r.pose, colmap), centre = (r.pose.cameraCentre() - colmap.cameraCentre()).norm();
+    std::printf("frame %d from frame 30's %zu matches: %d tracked, %d inliers, rms %.2f px; vs COLMAP %.3f deg, centre %.4f\n",
+                frame, points.size(), r.tracked, r.inliers, r.rms_px, rotation, centre);
+    EXPECT_LT(rotation, 0.5) << "frame " << frame;
+    EXPECT_LT(centre, 0.01) << "frame " << frame;
+  }
+  EXPECT_EQ(tracked, 8);
+}
+
 // Stored features (model format 4): a model written with its keyframes' features relocalizes from
 // them exactly as from the images, without detecting or triangulating anything; features of
 // another configuration are stale and recomputed.
