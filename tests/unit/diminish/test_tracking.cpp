@@ -796,7 +796,9 @@ TEST_F(CubeTracking, TracksFromARelocalizationsMatches) {
   WorldToCamera pose = found.pose;
   int tracked = 0;
   for (int frame = 31; frame <= 38; ++frame) {
-    if (frame > 31) ASSERT_TRUE(tracker.rearm(pose));
+    if (frame > 31) {
+      ASSERT_TRUE(tracker.rearm(pose));
+    }
     const TrackingResult r = tracker.trackPrepared(video.frames[frame], video.pinhole);
     if (!r.ok) break;
     ++tracked;
