@@ -73,11 +73,12 @@ class Relocalizer {
   // A frame registered since the model was built (stills: the last view found) joins the next
   // relocalizations as one more keyframe, tried only when the model's keyframes alone give no
   // pose: a view three ring steps from the model's keyframes is one step from its neighbour, but
-  // a frame the model finds is not led by the remembered one's error. Takes the features of the last relocalize() call, so call it for
-  // that frame, with the pose accepted for it, the model's depth drawn there (CV_32F camera z,
-  // 0 = none) and its intrinsics (the view's, maybe scaled), and `exclude` (CV_8U, live size,
-  // non-zero = the ROI: features on the object to remove are not the model's). Features at a
-  // depth edge are left out. forgetRegisteredFrame(): back to the model's keyframes alone.
+  // a frame the model finds is not led by the remembered one's error. Takes the features of the last
+  // relocalize() call, so call it for that frame, with the pose accepted for it, the model's depth
+  // drawn there (CV_32F camera z, 0 = none) and its intrinsics (the view's, maybe scaled), and
+  // `exclude` (CV_8U, live size, non-zero = the ROI: features on the object to remove are not the
+  // model's). Features at a depth edge are left out. forgetRegisteredFrame(): back to the model's
+  // keyframes alone.
   void rememberRegisteredFrame(const WorldToCamera& pose, const cv::Mat& depth, const CameraIntrinsics& depth_view,
                                const cv::Mat& exclude);
   void forgetRegisteredFrame() { registered_.points.clear(); }

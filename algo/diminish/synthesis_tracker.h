@@ -138,9 +138,10 @@ class SynthesisTracker {
 
   // A reference of given points instead of the IBR's corners, for a model whose drawing covers
   // too little of the frame to give corners (KITTI-07's street: a tenth of it) while the last
-  // pose came with matches spread over the frame (a relocalization's). `grey` (CV_8UC1) is the frame the points were seen in, at
-  // `size` times an integer; per point, its pixel at `size`'s scale and its world position;
-  // `pose` is the frame's. Then trackPrepared() as after prepareReference().
+  // pose came with matches spread over the frame (a relocalization's). `grey` (CV_8UC1) is the
+  // frame the points were seen in, at `size` times an integer; per point, its pixel at `size`'s
+  // scale and its world position; `pose` is the frame's. Then trackPrepared() as after
+  // prepareReference().
   void prepareFromPoints(const cv::Mat& grey, cv::Size size, const WorldToCamera& pose,
                          const std::vector<cv::Point2f>& pixels, const std::vector<cv::Point3f>& points);
   // The reference of the last prepareFromPoints() again, for one more frame, predicted from

@@ -539,8 +539,7 @@ TEST(DiminishLive, ASparseModelIsTrackedFromTheRelocalizationsMatches) {
       if (!r.pose) continue;
       ++posed;
       by_matches += r.tracked_matches;
-      cv::Mat grey = f.image;
-      const TrackingResult own = inline_relocalizer.relocalize(grey, camera, cv::Mat());
+      const TrackingResult own = inline_relocalizer.relocalize(f.image, camera, cv::Mat());  // KITTI is grey
       ASSERT_TRUE(own.ok) << "frame " << i << ": " << own.failure;
       EXPECT_LE(rotationAngleBetween(r.pose->rotation, own.pose.rotation) * 180 / M_PI, 1.0) << "frame " << i;
       EXPECT_LE((r.pose->cameraCentre() - own.pose.cameraCentre()).norm(), 0.05) << "frame " << i << " (median depth 1)";
