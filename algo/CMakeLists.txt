@@ -7,6 +7,11 @@ add_library(diminish_algo STATIC
   core/allocator_tuning.cpp
   core/box_filter.cpp
   core/square_morphology.cpp
+  core/sobel_products.cpp
+  core/pyramid_filters.cpp
+  core/subpixel_corners.cpp
+  core/remap_bilinear.cpp
+  core/lucas_kanade.cpp
   core/background_job.cpp
   core/pnp_ransac.cpp
   model/triangle_fans.cpp
@@ -17,7 +22,8 @@ add_library(diminish_algo STATIC
 )
 # Their per-row loops are written for the vectorizer (pmaxub / pminub, the box sums' column
 # updates), which -O2 leaves scalar. Element-wise loops: no reordering of sums, the same results.
-set_source_files_properties(core/square_morphology.cpp core/box_filter.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(core/square_morphology.cpp core/box_filter.cpp core/sobel_products.cpp core/pyramid_filters.cpp
+  core/remap_bilinear.cpp core/lucas_kanade.cpp PROPERTIES COMPILE_OPTIONS "-O3")
 target_link_libraries(diminish_algo PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE PkgConfig::SQLITE3 Threads::Threads)
 target_include_directories(diminish_algo SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 

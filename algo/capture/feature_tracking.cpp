@@ -7,14 +7,50 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
+#include <opencv2/video/tracking.hpp>  // buildOpticalFlowPyramid, for images too small for ours
+
+#include "algo/core/pyramid_filters.h"
 
 namespace diminish {
 
 void LkPyramid::build(const cv::Mat& grey, const CaptureOptions& options) {
-  const cv::Size window(options.lk_window_px, options.lk_window_px);
-  cv::buildOpticalFlowPyramid(grey, levels, window, options.lk_levels, true);
+  // The border is LK's window, as buildOpticalFlowPyramid makes it: LK reads windows that reach
+  // past the image. Images too small for it go to OpenCV, which reflects more than once.
+  const int border = options.lk_window_px;
   size = grey.size();
+  if (grey.type() != CV_8UC1 || grey.cols <= border || grey.rows <= border || options.lk_levels < 0) {
+    cv::buildOpticalFlowPyramid(grey, levels, cv::Size(border, border), options.lk_levels, true);
+    return;
+  }
+  const size_t most = 2 * size_t(options.lk_levels + 1);
+  bordered_.resize(most);
+  levels.resize(most);
+  cv::Size level_size = size;
+  int level = 0;
+  for (;; ++level) {
+    const cv::Rect inside(border, border, level_size.width, level_size.height);
+    cv::Mat& image_whole = bordered_[2 * size_t(level)];
+    image_whole.create(level_size.height + 2 * border, level_size.width + 2 * border, CV_8UC1);
+    cv::Mat image = image_whole(inside);
+    if (level == 0) {
+      grey.copyTo(image);
+    } else {
+      pyramidDown(levels[2 * size_t(level - 1)], image, columns_);
+    }
+    fillBorderReflect101(image, border);
+    cv::Mat& derivatives_whole = bordered_[2 * size_t(level) + 1];
+    derivatives_whole.create(image_whole.size(), CV_16SC2);
+    cv::Mat derivatives = derivatives_whole(inside);
+    scharrDerivatives(image, derivatives, rows_);
+    fillBorderZero(derivatives, border);
+    levels[2 * size_t(level)] = image;
+    levels[2 * size_t(level) + 1] = derivatives;
+    // The next level only while it is larger than the window (buildOpticalFlowPyramid's rule).
+    const cv::Size next((level_size.width + 1) / 2, (level_size.height + 1) / 2);
+    if (level == options.lk_levels || next.width <= border || next.height <= border) break;
+    level_size = next;
+  }
+  levels.resize(2 * size_t(level + 1));
 }
 
 void LkTracker::track(const LkPyramid& previous, const LkPyramid& next, const std::vector<cv::Point2f>& from,
@@ -24,31 +60,28 @@ void LkTracker::track(const LkPyramid& previous, const LkPyramid& next, const st
     to.clear();
     return;
   }
-  if (!use_initial_guess || to.size() != from.size()) {
-    to = from;
-    use_initial_guess = true;  // starting from the previous position is the usual LK guess
-  }
-  const cv::Size window(options_.lk_window_px, options_.lk_window_px);
-  const cv::TermCriteria criteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
-  const int flags = use_initial_guess ? cv::OPTFLOW_USE_INITIAL_FLOW : 0;
+  if (!use_initial_guess || to.size() != from.size()) to = from;  // the usual LK guess: where it was
   const size_t count = from.size();
   const size_t share_count = std::clamp<size_t>(size_t(std::max(1, cv::getNumThreads())), 1, count);
+  LucasKanadeOptions lk;
+  lk.window = options_.lk_window_px;  // 30 iterations, 0.01 px, as calcOpticalFlowPyrLK was called
   if (shares_.size() != share_count) shares_.resize(share_count);
   const auto bounds = [&](size_t s) { return std::pair<size_t, size_t>(s * count / share_count, (s + 1) * count / share_count); };
   for (size_t s = 0; s < share_count; ++s) {
     const auto [begin, end] = bounds(s);
     Share& share = shares_[s];
+    share.lk.setOptions(lk);
     share.from.assign(from.begin() + long(begin), from.begin() + long(end));
     share.to.assign(to.begin() + long(begin), to.begin() + long(end));
+    share.back = share.from;  // the backward pass starts where the points began
+    share.status.resize(end - begin), share.back_status.resize(end - begin);
+    share.error.resize(end - begin), share.back_error.resize(end - begin);
   }
   // One pointer captured: std::function keeps a lambda that small in place instead of on the heap.
   struct Job {
     LkTracker* self;
     const LkPyramid *previous, *next;
-    cv::Size window;
-    cv::TermCriteria criteria;
-    int flags;
-  } job{this, &previous, &next, window, criteria, flags};
+  } job{this, &previous, &next};
   const Job* j = &job;
   cv::parallel_for_(
       cv::Range(0, int(share_count)),
@@ -59,11 +92,11 @@ void LkTracker::track(const LkPyramid& previous, const LkPyramid& next, const st
           const int back_levels = j->self->options_.lk_backward_levels < 0
                                       ? levels
                                       : std::min(levels, j->self->options_.lk_backward_levels);
-          cv::calcOpticalFlowPyrLK(j->previous->levels, j->next->levels, share.from, share.to, share.status, share.error,
-                                   j->window, levels, j->criteria, j->flags);
-          share.back = share.from;
-          cv::calcOpticalFlowPyrLK(j->next->levels, j->previous->levels, share.to, share.back, share.back_status,
-                                   share.back_error, j->window, back_levels, j->criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
+          const size_t n = share.from.size();
+          share.lk.track(j->previous->levels, j->next->levels, levels, share.from.data(), share.to.data(),
+                         share.status.data(), share.error.data(), n);
+          share.lk.track(j->next->levels, j->previous->levels, back_levels, share.to.data(), share.back.data(),
+                         share.back_status.data(), share.back_error.data(), n);
         }
       },
       double(share_count));

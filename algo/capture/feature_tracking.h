@@ -3,21 +3,31 @@
 // kept between calls so that tracking a frame allocates nothing once sizes have settled.
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "algo/capture/capture_options.h"
 #include "algo/core/camera_intrinsics.h"
+#include "algo/core/lucas_kanade.h"
 
 namespace diminish {
 
-// An image pyramid for LK, built once per frame and reused by every tracking call on that frame.
+// An image pyramid for LK, built once per frame and reused by every tracking call on that frame:
+// what cv::buildOpticalFlowPyramid makes with derivatives (levels[2 l] the image of level l,
+// levels[2 l + 1] its Scharr derivatives, each a view with a window-wide border around it), but
+// on buffers kept between builds, so that building one allocates nothing once sizes have settled.
 struct LkPyramid {
   std::vector<cv::Mat> levels;
   cv::Size size;
   void build(const cv::Mat& grey, const CaptureOptions& options);
   bool empty() const { return levels.empty(); }
+
+ private:
+  std::vector<cv::Mat> bordered_;  // the whole images the levels are views of
+  std::vector<int> columns_;       // the filters' scratch rows
+  std::vector<int16_t> rows_;
 };
 
 // Keeps the tracks that `ok` marks after LkTracker::track from `current` into `next`: `origin`
@@ -36,11 +46,9 @@ class LkTracker {
              std::vector<cv::Point2f>& to, std::vector<uchar>& ok, bool use_initial_guess = false);
 
  private:
-  // One contiguous share of the points, tracked by one thread: calcOpticalFlowPyrLK given all
-  // the points makes a stripe, and a heap buffer, per point and level (1,000 allocations a frame
-  // at tracking's 300 corners); called on a share from inside a parallel loop it runs serially,
-  // with one buffer per level. The per-point results are the same either way.
+  // One contiguous share of the points, tracked by one thread with its own window buffers.
   struct Share {
+    LucasKanade lk;
     std::vector<cv::Point2f> from, to, back;
     std::vector<uchar> status, back_status;
     std::vector<float> error, back_error;

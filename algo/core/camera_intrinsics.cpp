@@ -6,6 +6,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "algo/core/remap_bilinear.h"
+
 namespace diminish {
 
 CameraIntrinsics CameraIntrinsics::pinhole(int width, int height, double fx, double fy, double cx,
@@ -125,7 +127,11 @@ void ImageUndistorter::undistort(const cv::Mat& in, cv::Mat& out) const {
     return;
   }
   CV_Assert(in.cols == input_.width && in.rows == input_.height);
-  cv::remap(in, out, map1_, map2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  if (in.depth() == CV_8U && in.channels() <= 4 && in.data != out.data) {
+    remapBilinear(in, out, map1_, map2_);  // cv::remap's result, without its per-stripe buffers
+  } else {
+    cv::remap(in, out, map1_, map2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  }
 }
 
 }  // namespace diminish

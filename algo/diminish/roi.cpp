@@ -121,11 +121,10 @@ void convexHull(std::vector<Eigen::Vector2d>& points, std::vector<Eigen::Vector2
 struct RasterScratch {
   std::vector<Eigen::Vector3d> bottom, top, face, clipped;
   std::vector<Eigen::Vector2d> projected, hull;
-  std::vector<cv::Point> polygon;
   std::vector<double> crossings;
 };
 
-constexpr int kSubPixelShift = 8;  // sub-pixel vertices for OpenCV's polygon fills
+constexpr int kSubPixelShift = 8;  // sub-pixel vertices for cv::line
 
 cv::Point subPixel(const Eigen::Vector2d& p) {
   return {static_cast<int>(std::lround(p.x() * (1 << kSubPixelShift))), static_cast<int>(std::lround(p.y() * (1 << kSubPixelShift)))};
@@ -141,6 +140,29 @@ std::array<ClipPlane, 5> frustumPlanes(const CameraIntrinsics& view, double near
       {{0, view.fy, view.cy + 1}, 0},
       {{0, -view.fy, view.height - view.cy}, 0},
   }};
+}
+
+// Sets to 255 the pixels of `mask` inside `bounds` whose centres lie inside `outline` (even-odd, so
+// concave outlines too): a scanline fill on kept buffers, where cv::fillPoly and
+// cv::fillConvexPoly allocate their edge tables on every call.
+void fillCentresInside(const std::vector<Eigen::Vector2d>& outline, const cv::Rect& bounds, std::vector<double>& crossings,
+                       cv::Mat& mask) {
+  const size_t n = outline.size();
+  for (int y = bounds.y; y < bounds.y + bounds.height; ++y) {
+    crossings.clear();
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector2d& a = outline[i];
+      const Eigen::Vector2d& b = outline[(i + 1) % n];
+      if ((a.y() <= y) != (b.y() <= y)) crossings.push_back(a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y()));
+    }
+    std::sort(crossings.begin(), crossings.end());
+    uint8_t* row = mask.ptr<uint8_t>(y);
+    for (size_t i = 0; i + 1 < crossings.size(); i += 2) {
+      const int x0 = std::max(bounds.x, int(std::ceil(crossings[i])));
+      const int x1 = std::min(bounds.x + bounds.width - 1, int(std::floor(crossings[i + 1])));
+      if (x0 <= x1) std::fill(row + x0, row + x1 + 1, uint8_t(255));
+    }
+  }
 }
 
 bool rasterizeRegion(const Roi& roi, const WorldToCamera& pose, const CameraIntrinsics& view, cv::Mat& mask, cv::Rect& filled) {
@@ -166,24 +188,10 @@ bool rasterizeRegion(const Roi& roi, const WorldToCamera& pose, const CameraIntr
   filled = cv::Rect(cv::Point(int(std::floor(low.x())) - 1, int(std::floor(low.y())) - 1),
                     cv::Point(int(std::ceil(high.x())) + 2, int(std::ceil(high.y())) + 2)) & image;
   if (filled.empty()) return false;
-  // The outline may be concave: an even-odd scanline fill of the pixel centres inside (cv::fillPoly
-  // would allocate its edge table every frame), then its edges, which add the pixels it crosses.
+  // The outline may be concave: the pixel centres inside, then its edges, which add the pixels it
+  // crosses.
+  fillCentresInside(s.projected, filled, s.crossings, mask);
   const size_t n = s.projected.size();
-  for (int y = filled.y; y < filled.y + filled.height; ++y) {
-    s.crossings.clear();
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector2d& a = s.projected[i];
-      const Eigen::Vector2d& b = s.projected[(i + 1) % n];
-      if ((a.y() <= y) != (b.y() <= y)) s.crossings.push_back(a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y()));
-    }
-    std::sort(s.crossings.begin(), s.crossings.end());
-    uint8_t* row = mask.ptr<uint8_t>(y);
-    for (size_t i = 0; i + 1 < s.crossings.size(); i += 2) {
-      const int x0 = std::max(filled.x, int(std::ceil(s.crossings[i])));
-      const int x1 = std::min(filled.x + filled.width - 1, int(std::floor(s.crossings[i + 1])));
-      if (x0 <= x1) std::fill(row + x0, row + x1 + 1, uint8_t(255));
-    }
-  }
   for (size_t i = 0; i < n; ++i)
     cv::line(mask, subPixel(s.projected[i]), subPixel(s.projected[(i + 1) % n]), cv::Scalar(255), 1, cv::LINE_8, kSubPixelShift);
   return true;
@@ -422,11 +430,8 @@ bool rasterizeRoi(const Roi& roi, const WorldToCamera& pose, const CameraIntrins
   const int y1 = std::min(view.height - 1, static_cast<int>(std::floor(high.y())));
   if (x0 > x1 || y0 > y1) return false;
 
-  s.polygon.clear();
-  for (const auto& p : s.hull) s.polygon.push_back(subPixel(p));
-  cv::fillConvexPoly(mask, s.polygon.data(), static_cast<int>(s.polygon.size()), cv::Scalar(255), cv::LINE_8, kSubPixelShift);
-  // fillConvexPoly may reach a pixel past the centres: one pixel of margin.
-  filled = cv::Rect(cv::Point(x0 - 1, y0 - 1), cv::Point(x1 + 2, y1 + 2)) & cv::Rect(0, 0, view.width, view.height);
+  filled = cv::Rect(cv::Point(x0, y0), cv::Point(x1 + 1, y1 + 1));
+  fillCentresInside(s.hull, filled, s.crossings, mask);
   return true;
 }
 

@@ -200,11 +200,7 @@ void HarrisCorners::detect(const cv::Mat& grey, const cv::Mat& mask, int max_cor
   // Structure tensor summed over 3x3, then det - k trace^2 (cornerHarris with blockSize 3,
   // ksize 3; the same scale so that responses compare with OpenCV's).
   const double scale = 1.0 / (4.0 * 3.0 * 255.0);
-  cv::Sobel(grey, dx_, CV_32F, 1, 0, 3, scale, 0, cv::BORDER_REFLECT_101);
-  cv::Sobel(grey, dy_, CV_32F, 0, 1, 3, scale, 0, cv::BORDER_REFLECT_101);
-  cv::multiply(dx_, dx_, dxx_);
-  cv::multiply(dx_, dy_, dxy_);
-  cv::multiply(dy_, dy_, dyy_);
+  sobel_.compute(grey, float(scale), dxx_, dxy_, dyy_);
   // The 3x3 sums on kept buffers (cv::boxFilter builds a filter engine each call); not in place.
   box_.apply(dxx_, sxx_, 1, false);
   box_.apply(dxy_, sxy_, 1, false);
@@ -253,7 +249,7 @@ void HarrisCorners::detect(const cv::Mat& grey, const cv::Mat& mask, int max_cor
     blocked_for_ = min_distance;
   }
   occupied_.create(grey.size(), CV_8U);
-  occupied_.setTo(0);
+  for (int y = 0; y < occupied_.rows; ++y) std::fill_n(occupied_.ptr<uchar>(y), occupied_.cols, uchar(0));  // setTo allocates
   for (const auto& [response, index] : candidates_) {
     const int x = index % grey.cols, y = index / grey.cols;
     if (occupied_.at<uchar>(y, x)) continue;
@@ -288,7 +284,12 @@ void SynthesisTracker::buildCornerMask(const cv::Mat& ibr_colour, const cv::Mat&
     } else {
       morphology_.dilate(exclude, exclude_dilated_, roi_radius_);
     }
-    corner_mask_.setTo(0, exclude_dilated_);
+    // corner_mask_.setTo(0, exclude_dilated_) without its per-call buffer.
+    for (int y = 0; y < corner_mask_.rows; ++y) {
+      uchar* m = corner_mask_.ptr<uchar>(y);
+      const uchar* e = exclude_dilated_.ptr<uchar>(y);
+      for (int x = 0; x < corner_mask_.cols; ++x) m[x] = e[x] ? 0 : m[x];
+    }
   }
 }
 
@@ -334,8 +335,7 @@ void SynthesisTracker::prepareReference(const cv::Mat& ibr_colour, const cv::Mat
   harris_.detect(ibr_grey_, corner_mask_, options_.max_corners, options_.corner_quality, options_.corner_min_distance,
                  tracked_);
   if (!tracked_.empty())
-    cv::cornerSubPix(ibr_grey_, tracked_, cv::Size(4, 4), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01));
+    subpixel_.refine(ibr_grey_, tracked_, 4, 20, 0.01);
   const CameraToWorld camera_to_world = previous_pose.inverse();
   for (const cv::Point2f& p : tracked_) {
     // Sub-pixel refinement can move a corner by a few pixels: into the ROI's margin or off the

@@ -14,7 +14,9 @@
 #include "algo/capture/feature_tracking.h"
 #include "algo/core/box_filter.h"
 #include "algo/core/camera_intrinsics.h"
+#include "algo/core/sobel_products.h"
 #include "algo/core/square_morphology.h"
+#include "algo/core/subpixel_corners.h"
 #include "algo/core/pose.h"
 #include "algo/core/pnp_ransac.h"
 #include "algo/diminish/tracking_options.h"
@@ -97,7 +99,8 @@ class HarrisCorners {
               std::vector<cv::Point2f>& corners);
 
  private:
-  cv::Mat dx_, dy_, dxx_, dxy_, dyy_, sxx_, sxy_, syy_, response_, occupied_;
+  SobelProducts sobel_;
+  cv::Mat dxx_, dxy_, dyy_, sxx_, sxy_, syy_, response_, occupied_;
   BoxFilter box_;
   std::vector<std::pair<float, int>> candidates_;  // response, pixel index
   std::vector<cv::Point> blocked_;                 // offsets closer than the minimum distance
@@ -182,6 +185,7 @@ class SynthesisTracker {
   LkTracker lk_;
   PoseSolver solver_;
   HarrisCorners harris_;
+  SubPixelCorners subpixel_;
   // "This close" in the chessboard metric: square windows (a disc of radius 12 cost several times
   // more per frame), on kept buffers (OpenCV's erode and dilate allocate every call).
   int coverage_radius_ = 0, roi_radius_ = 0;

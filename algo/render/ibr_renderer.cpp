@@ -120,6 +120,7 @@ struct IbrRenderer::Impl {
   gl::Texture lut, cameras, ratios;
   int lut_rows = 0;
   std::vector<float> lut_data;
+  std::vector<float> ratio_data;  // the colour ratios' texels, uploaded by setColourRatios
 
   // Programs, built on first use, by variant (a number: no allocation per frame).
   std::map<uint64_t, ProgramEntry> programs;
@@ -411,7 +412,8 @@ void IbrRenderer::setColourRatios(const std::vector<ColourRatio>& ratios) {
   if (!ratios.empty() && ratios.size() != n)
     throw std::invalid_argument(std::to_string(ratios.size()) + " colour ratios for " + std::to_string(n) + " vertices");
   const int rows = static_cast<int>((n + ibr_shaders::kRatioWidth - 1) / ibr_shaders::kRatioWidth);
-  std::vector<float> data(static_cast<size_t>(ibr_shaders::kRatioWidth) * rows * 4, 1.0f);
+  std::vector<float>& data = m.ratio_data;  // kept: this runs every frame
+  data.assign(static_cast<size_t>(ibr_shaders::kRatioWidth) * rows * 4, 1.0f);
   for (size_t v = 0; v < ratios.size(); ++v)
     for (int c = 0; c < 3; ++c) data[v * 4 + c] = ratios[v][c];
   glBindTexture(GL_TEXTURE_2D, m.ratios.get());

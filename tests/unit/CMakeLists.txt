@@ -1,4 +1,4 @@
-diminish_add_test(test_core SOURCES core/test_camera_intrinsics.cpp core/test_pose.cpp core/test_result_and_range.cpp core/test_allocator_tuning.cpp core/test_box_filter.cpp core/test_square_morphology.cpp core/test_background_job.cpp model/test_triangle_fans.cpp
+diminish_add_test(test_core SOURCES core/test_camera_intrinsics.cpp core/test_pose.cpp core/test_result_and_range.cpp core/test_allocator_tuning.cpp core/test_box_filter.cpp core/test_sobel_products.cpp core/test_subpixel_corners.cpp core/test_remap_bilinear.cpp core/test_square_morphology.cpp core/test_background_job.cpp model/test_triangle_fans.cpp
   LABELS unit)
 diminish_add_test(test_config SOURCES config/test_settings.cpp LABELS unit)
 diminish_add_test(test_synth SOURCES synth/test_synthetic_scene.cpp LABELS unit)
@@ -32,7 +32,7 @@ target_compile_definitions(test_hal_replay PRIVATE DIMINISH_DATASET_FIXTURES="${
 add_dependencies(test_hal_replay diminish)
 diminish_add_test(test_capture_offline SOURCES capture/test_capture_offline.cpp LABELS data)
 target_link_libraries(test_capture_offline PRIVATE diminish_capture diminish_eval)
-diminish_add_test(test_capture_unit SOURCES capture/test_capture_unit.cpp LABELS unit)
+diminish_add_test(test_capture_unit SOURCES capture/test_capture_unit.cpp capture/test_lk_pyramid.cpp LABELS unit)
 target_link_libraries(test_capture_unit PRIVATE diminish_capture diminish_eval)
 diminish_add_test(test_capture_synthetic SOURCES capture/test_capture_synthetic.cpp LABELS unit)
 target_link_libraries(test_capture_synthetic PRIVATE diminish_capture diminish_eval diminish_synth)

@@ -3,12 +3,10 @@
 // composite, colour ratios in the background) on the real ViSP cube video, counted by a malloc
 // that counts (tests/unit/support/counting_allocator.h) over 100 tracked frames after a warm-up.
 // The frames go back and forth over 56..79 so that the camera keeps moving and tracking never
-// stops.
+// stops. Allocations made inside the GL driver (llvmpipe's draw calls) are counted apart.
 //
-// Not at 0 yet: most of what is left is inside OpenCV (the filter engines of boxFilter / erode /
-// dilate / Sobel, the stripes of remap and pyrDown, cornerSubPix) and the renderer. kMaxAllocations holds
-// what has been removed so far (docs/performance.md lists each step); lower it with each step,
-// and make it 0 when the last goes. Run with ALLOC_SITES=1 for the call stacks of one frame's.
+// Outside the driver the frame path allocates nothing (docs/performance.md lists each step that
+// took it there). Run with ALLOC_SITES=1 for the call stacks of one frame's, on every thread.
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -37,8 +35,11 @@ constexpr int kCaptureEnd = 56;
 // RANSAC (pnp_ransac.h) on the frame path; 20,201 with the stale-model check's box filters our own;
 // 16,607 with the masks' square dilations and erosions our own (square_morphology.h); 12,998 with
 // the Harris corners' 3x3 sums on kept buffers and their non-maximum test without a dilated copy;
-// 12,233 with the ROI alpha's blur our own (BoxFilter::meanReplicate).
-constexpr uint64_t kMaxAllocations = 13'500;
+// 12,233 with the ROI alpha's blur our own (BoxFilter::meanReplicate). From here the driver's
+// (about 3,100) are counted apart: 9,201 outside it; 2,800 with Harris's Sobel products, the LK
+// pyramid, the sub-pixel refinement and the undistortion's remap our own; 0 with LK our own.
+constexpr uint64_t kMaxAllocations = 0;
+constexpr uint64_t kMaxDriverAllocations = 5'000;
 
 // 56, 57, ..., 79, 78, ..., 57, 56, 57, ...: the index of the n-th frame fed.
 size_t pingPong(size_t n, size_t count) {
@@ -89,26 +90,34 @@ TEST(FramePath, AllocationsOverAHundredTrackedFramesStayWithinTheirBound) {
 
   constexpr size_t kMeasured = 100;
   size_t tracked = 0, diminished = 0;
-  uint64_t all_threads = 0, this_thread = 0, worst_frame = 0;
+  uint64_t all_threads = 0, this_thread = 0, in_driver = 0, worst_frame = 0;
+  startClassifyingDriverAllocations();
   for (size_t i = 0; i < kMeasured; ++i) {
     resetAllocationCounts();
     const DiminishFrameResult r = feed();
     const AllocationCounts counts = allocationCounts();
     all_threads += counts.all_threads;
     this_thread += counts.this_thread;
-    worst_frame = std::max(worst_frame, counts.all_threads);
+    in_driver += counts.gl_driver;
+    worst_frame = std::max(worst_frame, counts.all_threads - counts.gl_driver);
     if (r.pose && !r.relocalized) ++tracked;
     if (r.diminished) ++diminished;
   }
-  std::printf("frame path: %llu allocations over %zu frames (%llu on the calling thread, at most %llu in one frame); "
-              "%zu tracked, %zu diminished\n",
-              (unsigned long long)all_threads, kMeasured, (unsigned long long)this_thread, (unsigned long long)worst_frame,
-              tracked, diminished);
+  stopClassifyingDriverAllocations();
+  const uint64_t ours = all_threads - in_driver;
+  std::printf("frame path: %llu allocations over %zu frames outside the GL driver (at most %llu in one frame), "
+              "%llu inside it; %llu in all on the calling thread; %zu tracked, %zu diminished\n",
+              (unsigned long long)ours, kMeasured, (unsigned long long)worst_frame, (unsigned long long)in_driver,
+              (unsigned long long)this_thread, tracked, diminished);
   // Steady state: every measured frame tracked (none relocalized) and diminished.
   EXPECT_EQ(tracked, kMeasured);
   EXPECT_EQ(diminished, kMeasured);
-  EXPECT_LE(all_threads, kMaxAllocations);
-  if (all_threads > kMaxAllocations || std::getenv("ALLOC_SITES")) {
+  EXPECT_LE(ours, kMaxAllocations);
+  // The driver's are llvmpipe's (its draw module's per-draw vertex storage, about 30 a frame), not
+  // the frame path's to remove; bounded so that a change in how the renderer calls GL that makes
+  // the driver allocate far more is seen.
+  EXPECT_LE(in_driver, kMaxDriverAllocations);
+  if (ours > kMaxAllocations || std::getenv("ALLOC_SITES")) {
     // Where they come from: the call stacks of the first few on this thread, in one more frame.
     startRecordingAllocationSites(std::getenv("ALLOC_SITES") ? 4096 : 12);
     feed();

@@ -13,14 +13,23 @@ namespace diminish::test {
 struct AllocationCounts {
   uint64_t all_threads = 0;   // every allocation in the process
   uint64_t this_thread = 0;   // those made on the thread that asks
+  uint64_t gl_driver = 0;     // of all_threads, those made inside the GL driver (while classifying)
 };
 
 // From the last resetAllocationCounts() (or the start of the process).
 AllocationCounts allocationCounts();
 void resetAllocationCounts();
 
-// While recording, the return addresses of up to `capacity` allocations made on this thread
-// are kept (no allocation of its own), for saying where an allocation came from.
+// While classifying, each allocation's call stack is taken and the allocation counted as the GL
+// driver's when a frame of it lies in the driver's libraries (Mesa's *_dri.so, libgallium,
+// libglapi, libEGL_mesa): what the driver does inside a draw call is the driver's, not the frame
+// path's, and differs from one GPU's driver to the next. Slower (a backtrace per allocation).
+void startClassifyingDriverAllocations();
+void stopClassifyingDriverAllocations();
+
+// While recording, the return addresses of up to `capacity` allocations, made on any thread,
+// are kept (no allocation of its own), for saying where an allocation came from. A stack being
+// written when recording stops may print incomplete; stop when the other threads are idle.
 void startRecordingAllocationSites(size_t capacity);
 // Stops recording; prints the call stacks of the recorded allocations (symbolised by
 // backtrace_symbols_fd, to stderr) and returns how many were recorded.
