@@ -83,6 +83,10 @@ void remapRows(const Job& job, int begin, int end) {
           out[c] = uint8_t((p[c] * w00 + p[c + kChannels] * w01 + q[c] * w10 + q[c + kChannels] * w11 + 512) >> 10);
         continue;
       }
+      if (sx < -1 || sy < -1 || sx >= width || sy >= height) {  // wholly outside: the border's 0
+        for (int c = 0; c < kChannels; ++c) out[c] = 0;
+        continue;
+      }
       // At the edge: the taps outside the image are 0.
       const auto tap = [&](int tx, int ty, int c) {
         return tx >= 0 && ty >= 0 && tx < width && ty < height ? int(src.data[size_t(ty) * step + size_t(tx) * kChannels + c]) : 0;
