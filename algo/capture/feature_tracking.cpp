@@ -39,10 +39,11 @@ void LkPyramid::build(const cv::Mat& grey, const CaptureOptions& options) {
     }
     fillBorderReflect101(image, border);
     cv::Mat& derivatives_whole = bordered_[2 * size_t(level) + 1];
+    const uchar* kept = derivatives_whole.data;
     derivatives_whole.create(image_whole.size(), CV_16SC2);
     cv::Mat derivatives = derivatives_whole(inside);
     scharrDerivatives(image, derivatives, rows_);
-    fillBorderZero(derivatives, border);
+    if (derivatives_whole.data != kept) fillBorderZero(derivatives, border);  // stays 0: only the inside is rewritten
     levels[2 * size_t(level)] = image;
     levels[2 * size_t(level) + 1] = derivatives;
     // The next level only while it is larger than the window (buildOpticalFlowPyramid's rule).
@@ -63,14 +64,15 @@ void LkTracker::track(const LkPyramid& previous, const LkPyramid& next, const st
   if (!use_initial_guess || to.size() != from.size()) to = from;  // the usual LK guess: where it was
   const size_t count = from.size();
   const size_t share_count = std::clamp<size_t>(size_t(std::max(1, cv::getNumThreads())), 1, count);
-  LucasKanadeOptions lk;
-  lk.window = options_.lk_window_px;  // 30 iterations, 0.01 px, as calcOpticalFlowPyrLK was called
-  if (shares_.size() != share_count) shares_.resize(share_count);
+  if (shares_.size() != share_count) {
+    LucasKanadeOptions lk;
+    lk.window = options_.lk_window_px;  // 30 iterations, 0.01 px, as calcOpticalFlowPyrLK was called
+    shares_.assign(share_count, Share{LucasKanade(lk), {}, {}, {}, {}, {}, {}, {}});
+  }
   const auto bounds = [&](size_t s) { return std::pair<size_t, size_t>(s * count / share_count, (s + 1) * count / share_count); };
   for (size_t s = 0; s < share_count; ++s) {
     const auto [begin, end] = bounds(s);
     Share& share = shares_[s];
-    share.lk.setOptions(lk);
     share.from.assign(from.begin() + long(begin), from.begin() + long(end));
     share.to.assign(to.begin() + long(begin), to.begin() + long(end));
     share.back = share.from;  // the backward pass starts where the points began

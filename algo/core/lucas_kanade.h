@@ -23,7 +23,6 @@ class LucasKanade {
  public:
   LucasKanade() = default;
   explicit LucasKanade(const LucasKanadeOptions& options) : options_(options) {}
-  void setOptions(const LucasKanadeOptions& options) { options_ = options; }  // keeps the buffers
 
   // `previous` and `next`: pyramids laid out as cv::buildOpticalFlowPyramid lays them out with
   // derivatives (LkPyramid::levels: image, Scharr derivatives, image, ...), every level a view

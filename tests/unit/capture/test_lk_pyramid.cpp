@@ -102,6 +102,12 @@ TEST(LkPyramid, ARebuildOfTheSameSizeKeepsItsBuffers) {
   ASSERT_EQ(pyramid.levels.size(), data.size());
   for (size_t i = 0; i < data.size(); ++i) EXPECT_EQ(pyramid.levels[i].data, data[i]) << i;
   EXPECT_TRUE(same(pyramid.levels[0], next));
+  // The derivatives' zero border is filled once, when its buffer is made: still OpenCV's.
+  std::vector<cv::Mat> theirs;
+  cv::buildOpticalFlowPyramid(next, theirs, cv::Size(options.lk_window_px, options.lk_window_px), options.lk_levels, true);
+  ASSERT_EQ(theirs.size(), pyramid.levels.size());
+  for (size_t i = 0; i < theirs.size(); ++i)
+    EXPECT_TRUE(same(withBorder(pyramid.levels[i], options.lk_window_px), withBorder(theirs[i], options.lk_window_px))) << i;
 }
 
 TEST(LucasKanade, TracksWhatCalcOpticalFlowPyrLkTracks) {
