@@ -25,6 +25,7 @@
 #include "hal/camera/datasets/readers.h"
 #include "tests/unit/diminish/test_tracking_data.h"
 #include "tests/unit/render/gpu_test_support.h"
+#include "tests/unit/support/model_cache.h"
 
 using namespace diminish;
 using namespace diminish::test;
@@ -64,7 +65,14 @@ const HeldOut& heldOut() {
       return h;
     }
     h.camera = video.intrinsics;
-    h.model = std::make_shared<const TexturedModel>(captureCubeFrames(video, kCaptureEnd));
+    // Captured once per build of this test and loaded by its other processes (model_cache.h),
+    // with its relocalization features stored, as `diminish model upgrade` stores them (each
+    // pipeline made from a model without them computes them: about 2 s here).
+    h.model = std::make_shared<const TexturedModel>(test::cachedModel("cube-capture-56", [&] {
+      TexturedModel captured = captureCubeFrames(video, kCaptureEnd);
+      addRelocalizationFeatures(captured, DiminishOptions{}.tracking);
+      return captured;
+    }));
     for (size_t i = kCaptureEnd; i < video.frames.size(); ++i) h.clean.push_back(video.frames[i]);
     // A clean pass gives the poses the box is pasted with, and the surface it stands on.
     DiminishPipeline clean(h.model, h.camera, DiminishOptions{}, RenderSettings{});
