@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/core/utility.hpp>
 
 namespace diminish {
@@ -57,10 +58,44 @@ void pyramidDown(const cv::Mat& src, cv::Mat& dst, std::vector<int>& columns) {
     for (int y = begin; y < end; ++y) {
       const uint8_t* r[5];
       for (int k = 0; k < 5; ++k) r[k] = src.ptr<uint8_t>(reflect101(2 * y - 2 + k, height));
-      for (int x = 0; x < width; ++x) c[x] = r[0][x] + r[4][x] + 4 * (r[1][x] + r[3][x]) + 6 * r[2][x];
+      int i = 0;
+#if CV_SIMD128
+      {  // The column sums fit 16 bits (at most 16 x 255); widened to 32 for the pass along the row.
+        using namespace cv;
+        for (; i + 8 <= width; i += 8) {
+          const v_uint16x8 a = v_load_expand(r[0] + i), b = v_load_expand(r[1] + i), m = v_load_expand(r[2] + i),
+                           e = v_load_expand(r[3] + i), f = v_load_expand(r[4] + i);
+          const v_uint16x8 sum = a + f + ((b + e) << 2) + (m << 2) + (m << 1);
+          v_uint32x4 low, high;
+          v_expand(sum, low, high);
+          v_store(c + i, v_reinterpret_as_s32(low));
+          v_store(c + i + 4, v_reinterpret_as_s32(high));
+        }
+      }
+#endif
+      for (; i < width; ++i) c[i] = r[0][i] + r[4][i] + 4 * (r[1][i] + r[3][i]) + 6 * r[2][i];
       c[-2] = c[2], c[-1] = c[1], c[width] = c[width - 2], c[width + 1] = c[width - 3];
       uint8_t* d = dst.ptr<uint8_t>(y);
-      for (int x = 0; x < out.width; ++x) {
+      int x = 0;
+#if CV_SIMD128
+      // Eight outputs a step: the even and odd columns around each output, deinterleaved. The sums
+      // are exact in 32 bits and in 0..255 after the shift, so the saturating packs change nothing.
+      using namespace cv;
+      const v_int32x4 half = v_setall_s32(128);
+      const auto four = [&](const int* p) {  // outputs from p = c + 2 x, four of them
+        v_int32x4 e0, o0, e1, o1, e2, o2;
+        v_load_deinterleave(p - 2, e0, o0);  // c[2x - 2 + 2i], c[2x - 1 + 2i]
+        v_load_deinterleave(p, e1, o1);      // c[2x + 2i], c[2x + 1 + 2i]
+        v_load_deinterleave(p + 2, e2, o2);  // c[2x + 2 + 2i]
+        return (e0 + e2 + ((o0 + o1) << 2) + e1 * v_setall_s32(6) + half) >> 8;
+      };
+      // The last load of a step reads c[2x + 17]: within c[width + 1] while 2x + 17 <= width + 1.
+      for (; 2 * x + 16 <= width; x += 8) {
+        const v_int16x8 sums = v_pack(four(c + 2 * x), four(c + 2 * x + 8));
+        v_pack_u_store(d + x, sums);
+      }
+#endif
+      for (; x < out.width; ++x) {
         const int* p = c + 2 * x;
         d[x] = uint8_t((p[-2] + p[2] + 4 * (p[-1] + p[1]) + 6 * p[0] + 128) >> 8);
       }
