@@ -19,7 +19,8 @@ diminish_add_test(test_roi_gpu SOURCES test_photometric_gpu.cpp LABELS unit)
 target_link_libraries(test_roi_gpu PRIVATE diminish_dr diminish_hal_gpu)
 # The whole loop on the real ViSP cube video: a pasted box removed, and the fail-safes.
 diminish_add_test(test_diminish_pipeline SOURCES test_diminish_pipeline.cpp LABELS unit)
-target_link_libraries(test_diminish_pipeline PRIVATE diminish_dr diminish_eval diminish_hal_gpu diminish_hal diminish_config)
+target_link_libraries(test_diminish_pipeline PRIVATE diminish_dr diminish_eval diminish_hal_gpu diminish_hal diminish_config
+                      diminish_config_mapping)  # writeWholeModel, for tests/unit/support/model_cache.h
 # `diminish run` as README command (1) runs it, and its errors.
 diminish_add_test(test_run_cli SOURCES test_run_cli.cpp LABELS unit)
 target_link_libraries(test_run_cli PRIVATE nlohmann_json::nlohmann_json)

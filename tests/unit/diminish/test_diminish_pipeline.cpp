@@ -65,14 +65,10 @@ const HeldOut& heldOut() {
       return h;
     }
     h.camera = video.intrinsics;
-    // Captured once per build of this test and loaded by its other processes (model_cache.h),
-    // with its relocalization features stored, as `diminish model upgrade` stores them (each
-    // pipeline made from a model without them computes them: about 2 s here).
-    h.model = std::make_shared<const TexturedModel>(test::cachedModel("cube-capture-56", [&] {
-      TexturedModel captured = captureCubeFrames(video, kCaptureEnd);
-      addRelocalizationFeatures(captured, DiminishOptions{}.tracking);
-      return captured;
-    }));
+    // Captured once per build of this test, saved with its relocalization features and loaded by
+    // its other processes (model_cache.h).
+    h.model = std::make_shared<const TexturedModel>(test::cachedModel(
+        "cube-capture-56", DiminishOptions{}.tracking, [&] { return captureCubeFrames(video, kCaptureEnd); }));
     for (size_t i = kCaptureEnd; i < video.frames.size(); ++i) h.clean.push_back(video.frames[i]);
     // A clean pass gives the poses the box is pasted with, and the surface it stands on.
     DiminishPipeline clean(h.model, h.camera, DiminishOptions{}, RenderSettings{});
