@@ -15,20 +15,20 @@ constexpr int kWeightBits = 14;       // bilinear weights sum to 1 << 14
 constexpr int kIntensityBits = 5;     // interpolated intensities keep 5 fractional bits
 constexpr float kGradientScale = 1.0f / float(1 << 20);  // Scharr (x32) times intensity (x32) squared
 
-int descale(int value, int bits) { return (value + (1 << (bits - 1))) >> bits; }
+CV_ALWAYS_INLINE int descale(int value, int bits) { return (value + (1 << (bits - 1))) >> bits; }
 
 struct Weights {
   int w00, w01, w10, w11;
 };
 
 // The bilinear weights of the fraction of `at`, in 14 bits; `corner` gets its integer part.
-Weights weightsAt(cv::Point2f at, cv::Point& corner) {
+CV_ALWAYS_INLINE Weights weightsAt(cv::Point2f at, cv::Point& corner) {
   corner = {int(std::floor(at.x)), int(std::floor(at.y))};
   const float a = at.x - float(corner.x), b = at.y - float(corner.y);
   Weights w;
-  w.w00 = int(std::lround((1.f - a) * (1.f - b) * (1 << kWeightBits)));
-  w.w01 = int(std::lround(a * (1.f - b) * (1 << kWeightBits)));
-  w.w10 = int(std::lround((1.f - a) * b * (1 << kWeightBits)));
+  w.w00 = cvRound((1.f - a) * (1.f - b) * (1 << kWeightBits));
+  w.w01 = cvRound(a * (1.f - b) * (1 << kWeightBits));
+  w.w10 = cvRound((1.f - a) * b * (1 << kWeightBits));
   w.w11 = (1 << kWeightBits) - w.w00 - w.w01 - w.w10;
   return w;
 }
@@ -40,7 +40,7 @@ const T* rowOf(const cv::Mat& level, int y) {
 }
 
 // One interpolated intensity (5 fractional bits) from the pixel at s and its three neighbours.
-int interpolate(const uint8_t* s, size_t step, const Weights& w) {
+CV_ALWAYS_INLINE int interpolate(const uint8_t* s, size_t step, const Weights& w) {
   return descale(s[0] * w.w00 + s[1] * w.w01 + s[step] * w.w10 + s[step + 1] * w.w11, kWeightBits - kIntensityBits);
 }
 
@@ -51,12 +51,12 @@ bool windowInside(cv::Point corner, int window, const cv::Mat& image) {
 
 #if CV_SIMD128
 // Weight pairs (w_left, w_right) in every 32-bit lane, for v_dotprod on zipped neighbours.
-cv::v_int16x8 weightPairs(int left, int right) {
+CV_ALWAYS_INLINE cv::v_int16x8 weightPairs(int left, int right) {
   return cv::v_reinterpret_as_s16(cv::v_setall_s32(int((uint32_t(right) << 16) | (uint32_t(left) & 0xFFFFu))));
 }
 
 // Eight interpolated intensities (5 fractional bits) of row `top` and the row below.
-cv::v_int16x8 interpolate8(const uint8_t* top, size_t step, const cv::v_int16x8& upper, const cv::v_int16x8& lower) {
+CV_ALWAYS_INLINE cv::v_int16x8 interpolate8(const uint8_t* top, size_t step, const cv::v_int16x8& upper, const cv::v_int16x8& lower) {
   using namespace cv;
   const v_int16x8 a = v_reinterpret_as_s16(v_load_expand(top)), b = v_reinterpret_as_s16(v_load_expand(top + 1));
   const v_int16x8 c = v_reinterpret_as_s16(v_load_expand(top + step)), d = v_reinterpret_as_s16(v_load_expand(top + step + 1));
@@ -70,7 +70,7 @@ cv::v_int16x8 interpolate8(const uint8_t* top, size_t step, const cv::v_int16x8&
 }
 
 // Four pixels' interpolated (dx, dy) of derivative row `top` (pairs) and the row below.
-cv::v_int16x8 interpolateDerivatives4(const int16_t* top, size_t step, const cv::v_int16x8& upper,
+CV_ALWAYS_INLINE cv::v_int16x8 interpolateDerivatives4(const int16_t* top, size_t step, const cv::v_int16x8& upper,
                                       const cv::v_int16x8& lower) {
   using namespace cv;
   const v_int16x8 a = v_load(top), b = v_load(top + 2), c = v_load(top + step), d = v_load(top + step + 2);
@@ -81,6 +81,66 @@ cv::v_int16x8 interpolateDerivatives4(const int16_t* top, size_t step, const cv:
   const v_int32x4 low = v_shr<kWeightBits>(v_dotprod(ab0, upper) + v_dotprod(cd0, lower) + round);
   const v_int32x4 high = v_shr<kWeightBits>(v_dotprod(ab1, upper) + v_dotprod(cd1, lower) + round);
   return v_pack(low, high);
+}
+
+// A row's last side % 8 pixels, done as one more vector of eight that ends at the row's end and
+// overlaps the ones before it, masked to the lanes not summed yet. One pixel left (a 17 px window)
+// stays scalar: a vector costs more than that.
+struct RowTail {
+  int start;                // the first pixel of the last vector; == side: no tail vector
+  cv::v_int16x8 pixels;     // the mask per pixel lane
+  cv::v_int16x8 pairs[2];   // per (dx, dy) lane pair: pixels start .. start + 3, start + 4 .. + 7
+};
+
+CV_ALWAYS_INLINE RowTail rowTail(int side) {
+  const int rest = side % 8;
+  alignas(16) int16_t pixels[8], pairs[16];
+  for (int i = 0; i < 8; ++i) pixels[i] = int16_t(i >= 8 - rest ? -1 : 0);
+  for (int i = 0; i < 16; ++i) pairs[i] = pixels[i / 2];
+  return {rest >= 2 && side >= 8 ? side - 8 : side, cv::v_load(pixels), {cv::v_load(pairs), cv::v_load(pairs + 8)}};
+}
+
+// Eight pixels of the previous image from `src` and their derivatives from `dsrc`, stored to
+// `out` and `dout`; their gradients, masked, summed into `squares` and `crosses`.
+CV_ALWAYS_INLINE void sampleEight(const uint8_t* src, size_t step, const int16_t* dsrc, size_t dstep,
+                                  const cv::v_int16x8& upper, const cv::v_int16x8& lower, int16_t* out, int16_t* dout,
+                                  const cv::v_int16x8* masks, cv::v_float32x4& squares, cv::v_float32x4& crosses) {
+  cv::v_store(out, interpolate8(src, step, upper, lower));
+  for (int half = 0; half < 2; ++half) {
+    cv::v_int16x8 d = interpolateDerivatives4(dsrc + 8 * half, dstep, upper, lower);
+    cv::v_store(dout + 8 * half, d);
+    if (masks) d = d & masks[half];
+    cv::v_int32x4 lo, hi;
+    cv::v_expand(d, lo, hi);
+    for (const cv::v_int32x4& pair : {lo, hi}) {
+      const cv::v_float32x4 f = cv::v_cvt_f32(pair);                 // dx0 dy0 dx1 dy1
+      squares = cv::v_muladd(f, f, squares);                          // dx^2 in lanes 0, 2; dy^2 in 1, 3
+      crosses = cv::v_muladd(f, cv::v_rotate_right<1>(f), crosses);  // dx dy in lanes 0, 2
+    }
+  }
+}
+
+// Eight pixels' (J - I) times (dx, dy), masked, into `sums` (b1 in lanes 0, 2; b2 in 1, 3).
+CV_ALWAYS_INLINE void mismatchEight(const uint8_t* src, size_t step, const int16_t* in, const int16_t* din,
+                                    const cv::v_int16x8& upper, const cv::v_int16x8& lower, const cv::v_int16x8& mask,
+                                    cv::v_float32x4& sums) {
+  const cv::v_int16x8 difference = (interpolate8(src, step, upper, lower) - cv::v_load(in)) & mask;
+  // Pixel k paired with pixel k + 4, so that one v_dotprod sums two pixels' products exactly in 32
+  // bits: (d0 dx0 + d4 dx4, d0 dy0 + d4 dy4, d1 dx1 + d5 dx5, ...), as calcOpticalFlowPyrLK does.
+  cv::v_int16x8 twice0, twice1, paired0, paired1, gradients0, gradients1;
+  cv::v_zip(difference, difference, twice0, twice1);                    // d0 d0 d1 d1 ... | d4 d4 ...
+  cv::v_zip(twice0, twice1, paired0, paired1);                          // d0 d4 d0 d4 d1 d5 d1 d5 | ...
+  cv::v_zip(cv::v_load(din), cv::v_load(din + 8), gradients0, gradients1);  // dx0 dx4 dy0 dy4 ...
+  sums += cv::v_cvt_f32(cv::v_dotprod(paired0, gradients0)) + cv::v_cvt_f32(cv::v_dotprod(paired1, gradients1));
+}
+
+// Eight pixels' |J - I|, masked, as 32-bit sums.
+CV_ALWAYS_INLINE cv::v_uint32x4 absoluteEight(const uint8_t* src, size_t step, const int16_t* in,
+                                              const cv::v_int16x8& upper, const cv::v_int16x8& lower,
+                                              const cv::v_int16x8& mask) {
+  cv::v_uint32x4 low, high;
+  cv::v_expand(cv::v_abs((interpolate8(src, step, upper, lower) - cv::v_load(in)) & mask), low, high);
+  return low + high;
 }
 #endif
 
@@ -93,6 +153,7 @@ cv::Vec3f sampleWindow(const cv::Mat& image, const cv::Mat& gradients, cv::Point
 #if CV_SIMD128
   const cv::v_int16x8 upper = weightPairs(w.w00, w.w01), lower = weightPairs(w.w10, w.w11);
   cv::v_float32x4 squares = cv::v_setzero_f32(), crosses = cv::v_setzero_f32();
+  const RowTail tail = rowTail(side);
 #endif
   for (int y = 0; y < side; ++y) {
     const uint8_t* src = rowOf<uint8_t>(image, corner.y + y) + corner.x;
@@ -101,19 +162,12 @@ cv::Vec3f sampleWindow(const cv::Mat& image, const cv::Mat& gradients, cv::Point
     int16_t* dout = derivatives + 2 * y * side;
     int x = 0;
 #if CV_SIMD128
-    for (; x + 8 <= side; x += 8) {
-      cv::v_store(out + x, interpolate8(src + x, step, upper, lower));
-      for (int half = 0; half < 2; ++half) {
-        const cv::v_int16x8 d = interpolateDerivatives4(dsrc + 2 * (x + 4 * half), dstep, upper, lower);
-        cv::v_store(dout + 2 * (x + 4 * half), d);
-        cv::v_int32x4 lo, hi;
-        cv::v_expand(d, lo, hi);
-        for (const cv::v_int32x4& pair : {lo, hi}) {
-          const cv::v_float32x4 f = cv::v_cvt_f32(pair);  // dx0 dy0 dx1 dy1
-          squares = cv::v_muladd(f, f, squares);           // dx^2 in lanes 0, 2; dy^2 in 1, 3
-          crosses = cv::v_muladd(f, cv::v_rotate_right<1>(f), crosses);  // dx dy in lanes 0, 2
-        }
-      }
+    for (; x + 8 <= side; x += 8)
+      sampleEight(src + x, step, dsrc + 2 * x, dstep, upper, lower, out + x, dout + 2 * x, nullptr, squares, crosses);
+    if (tail.start < side) {
+      const int t = tail.start;
+      sampleEight(src + t, step, dsrc + 2 * t, dstep, upper, lower, out + t, dout + 2 * t, tail.pairs, squares, crosses);
+      continue;
     }
 #endif
     for (; x < side; ++x) {
@@ -142,7 +196,9 @@ cv::Vec2f mismatch(const cv::Mat& image, cv::Point corner, const Weights& w, int
   float b1 = 0, b2 = 0;
 #if CV_SIMD128
   const cv::v_int16x8 upper = weightPairs(w.w00, w.w01), lower = weightPairs(w.w10, w.w11);
+  const cv::v_int16x8 all = cv::v_setall_s16(-1);
   cv::v_float32x4 sums = cv::v_setzero_f32();
+  const RowTail tail = rowTail(side);
 #endif
   for (int y = 0; y < side; ++y) {
     const uint8_t* src = rowOf<uint8_t>(image, corner.y + y) + corner.x;
@@ -150,14 +206,11 @@ cv::Vec2f mismatch(const cv::Mat& image, cv::Point corner, const Weights& w, int
     const int16_t* din = derivatives + 2 * y * side;
     int x = 0;
 #if CV_SIMD128
-    for (; x + 8 <= side; x += 8) {
-      const cv::v_int16x8 difference = interpolate8(src + x, step, upper, lower) - cv::v_load(in + x);
-      cv::v_int16x8 twice0, twice1;
-      cv::v_zip(difference, difference, twice0, twice1);  // d0 d0 d1 d1 ..., beside dx0 dy0 dx1 dy1 ...
-      cv::v_int32x4 p0, p1, p2, p3;
-      cv::v_mul_expand(twice0, cv::v_load(din + 2 * x), p0, p1);
-      cv::v_mul_expand(twice1, cv::v_load(din + 2 * x + 8), p2, p3);
-      sums += cv::v_cvt_f32(p0) + cv::v_cvt_f32(p1) + cv::v_cvt_f32(p2) + cv::v_cvt_f32(p3);  // b1 in 0, 2; b2 in 1, 3
+    for (; x + 8 <= side; x += 8) mismatchEight(src + x, step, in + x, din + 2 * x, upper, lower, all, sums);
+    if (tail.start < side) {
+      const int t = tail.start;
+      mismatchEight(src + t, step, in + t, din + 2 * t, upper, lower, tail.pixels, sums);
+      continue;
     }
 #endif
     for (; x < side; ++x) {
@@ -177,11 +230,28 @@ cv::Vec2f mismatch(const cv::Mat& image, cv::Point corner, const Weights& w, int
 float absoluteMismatch(const cv::Mat& image, cv::Point corner, const Weights& w, int side, const int16_t* window) {
   const size_t step = image.step;
   int64_t sum = 0;
+#if CV_SIMD128
+  const cv::v_int16x8 upper = weightPairs(w.w00, w.w01), lower = weightPairs(w.w10, w.w11);
+  const cv::v_int16x8 all = cv::v_setall_s16(-1);
+  cv::v_uint32x4 sums = cv::v_setzero_u32();  // |difference| < 2^14, a few hundred of them: no overflow
+  const RowTail tail = rowTail(side);
+#endif
   for (int y = 0; y < side; ++y) {
     const uint8_t* src = rowOf<uint8_t>(image, corner.y + y) + corner.x;
     const int16_t* in = window + y * side;
-    for (int x = 0; x < side; ++x) sum += std::abs(interpolate(src + x, step, w) - in[x]);
+    int x = 0;
+#if CV_SIMD128
+    for (; x + 8 <= side; x += 8) sums += absoluteEight(src + x, step, in + x, upper, lower, all);
+    if (tail.start < side) {
+      sums += absoluteEight(src + tail.start, step, in + tail.start, upper, lower, tail.pixels);
+      continue;
+    }
+#endif
+    for (; x < side; ++x) sum += std::abs(interpolate(src + x, step, w) - in[x]);
   }
+#if CV_SIMD128
+  sum += cv::v_reduce_sum(sums);
+#endif
   return float(sum);
 }
 
