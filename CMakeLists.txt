@@ -13,6 +13,24 @@ set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# Build time (docs/reliability.md, "CI time"). RelWithDebInfo keeps line tables only (-g1):
+# backtraces, perf and sanitizer reports still name the function and line; debuggers lose the
+# variables. Full -g made each object ~35% slower to compile for the same -O2 code.
+option(DIMINISH_FULL_DEBUG_INFO "RelWithDebInfo with full -g instead of line tables (-g1)" OFF)
+if(NOT DIMINISH_FULL_DEBUG_INFO)
+  set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
+endif()
+# mold, where installed (tools/setup-debian.sh installs it), links ~4x faster than GNU ld.
+option(DIMINISH_USE_MOLD "Link with mold when it is installed" ON)
+if(DIMINISH_USE_MOLD)
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX "-fuse-ld=mold" DIMINISH_HAVE_MOLD)
+  if(DIMINISH_HAVE_MOLD)
+    add_link_options(-fuse-ld=mold)
+  endif()
+endif()
+
 # Sanitizer builds (docs/reliability.md): DIMINISH_SANITIZE=address,undefined or thread puts the
 # sanitizers into every target; DIMINISH_FUZZ (clang) adds libFuzzer's coverage to every target
 # and builds tests/fuzz. tools/sanitize.sh and tools/fuzz.sh configure their own build folders.

@@ -5,6 +5,7 @@ set -euo pipefail
 
 # Build toolchain.
 BUILD=(build-essential cmake ninja-build pkg-config git)
+BUILD+=(mold)  # the linker: ~4x faster than GNU ld on the test executables (CMakeLists.txt uses it when found)
 # Libraries the code links against (README.md says why each one is there).
 LIBS=(
   libopencv-dev libeigen3-dev libsqlite3-dev
