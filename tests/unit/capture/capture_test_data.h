@@ -17,6 +17,7 @@
 #include "algo/capture/capture_session.h"
 #include "algo/core/camera_intrinsics.h"
 #include "algo/eval/trajectory.h"
+#include "tests/unit/support/shared_data.h"
 
 namespace diminish::test {
 
@@ -48,8 +49,6 @@ inline std::map<int64_t, Eigen::Vector3d> readReferenceCentres(const std::filesy
   }
   return centres;
 }
-
-inline std::string sharedData(const std::string& relative) { return std::string(DIMINISH_SHARED_DIR) + "/data/" + relative; }
 
 inline Sequence vispCubeMoving() {
   Sequence s;

@@ -22,12 +22,13 @@
 #include "algo/diminish/relocalizer.h"
 #include "config/settings.h"
 #include "hal/camera/datasets/readers.h"
+#include "tests/unit/support/shared_data.h"
 
 using namespace diminish;
+using diminish::test::sharedData;
 
 namespace {
 
-std::string sharedData(const std::string& relative) { return std::string(DIMINISH_SHARED_DIR) + "/data/" + relative; }
 
 double rotationErrorDeg(const WorldToCamera& a, const WorldToCamera& b) {
   return rotationAngleBetween(a.rotation, b.rotation) * 180.0 / M_PI;

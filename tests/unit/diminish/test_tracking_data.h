@@ -22,12 +22,12 @@
 #include "algo/core/pose.h"
 #include "algo/eval/trajectory.h"
 #include "algo/model/textured_model.h"
+#include "tests/unit/support/shared_data.h"
 
 namespace diminish::test {
 
 constexpr int64_t kFrameIntervalNs = 33'333'333;  // the timestamps the capture is fed (30 Hz)
 
-inline std::string sharedData(const std::string& relative) { return std::string(DIMINISH_SHARED_DIR) + "/data/" + relative; }
 inline std::string vispImage(const char* format, int index) {
   char name[256];
   std::snprintf(name, sizeof name, format, index);

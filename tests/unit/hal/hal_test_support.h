@@ -9,11 +9,12 @@
 #include <random>
 #include <string>
 
+#include "tests/unit/support/shared_data.h"
+
 namespace diminish::test {
 
 namespace fs = std::filesystem;
 
-inline fs::path sharedData(const std::string& sub) { return fs::path(DIMINISH_SHARED_DIR) / "data" / sub; }
 inline fs::path vispImages(const std::string& sub) { return fs::path(DIMINISH_VISP_IMAGES_DIR) / sub; }
 // tests/fixtures/datasets/<sub>: the hand-written fixtures.
 inline fs::path datasetFixture(const std::string& sub) { return fs::path(DIMINISH_DATASET_FIXTURES) / sub; }

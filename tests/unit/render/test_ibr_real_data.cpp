@@ -23,12 +23,13 @@
 #include "algo/render/ibr_renderer.h"
 #include "hal/camera/datasets/readers.h"
 #include "tests/unit/render/gpu_test_support.h"
+#include "tests/unit/support/shared_data.h"
 
 using namespace diminish;
+using diminish::test::sharedData;
 
 namespace {
 
-std::string sharedData(const std::string& relative) { return std::string(DIMINISH_SHARED_DIR) + "/data/" + relative; }
 
 struct HeldOutView {
   PosedImage view;
