@@ -15,7 +15,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 # Build time (docs/reliability.md, "CI time"). RelWithDebInfo keeps line tables only (-g1):
 # backtraces, perf and sanitizer reports still name the function and line; debuggers lose the
-# variables. Full -g made each object ~35% slower to compile for the same -O2 code.
+# variables. The -O2 code is the same; full -g took tools/diminish/cmd_run.cpp 19.3 s against 14.1.
 option(DIMINISH_FULL_DEBUG_INFO "RelWithDebInfo with full -g instead of line tables (-g1)" OFF)
 if(NOT DIMINISH_FULL_DEBUG_INFO)
   set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")

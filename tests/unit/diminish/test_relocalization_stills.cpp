@@ -29,7 +29,6 @@ using diminish::test::sharedData;
 
 namespace {
 
-
 double rotationErrorDeg(const WorldToCamera& a, const WorldToCamera& b) {
   return rotationAngleBetween(a.rotation, b.rotation) * 180.0 / M_PI;
 }

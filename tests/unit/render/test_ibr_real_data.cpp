@@ -30,7 +30,6 @@ using diminish::test::sharedData;
 
 namespace {
 
-
 struct HeldOutView {
   PosedImage view;
   int dataset_index = 0;  // position in the par file (templeRing: 31..46 is the gantry's other configuration)

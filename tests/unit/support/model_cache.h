@@ -1,13 +1,14 @@
 // A model that many test processes build the same way (the ViSP cube captured on its first 56
 // frames; CTest runs each test in a process of its own, and the DiminishLoop tests took 7-8 s each
-// here and 30-40 s under ASan while each captured its own) is built by the first process of a test executable and stored beside the executable; the
-// others load it. The file's name holds the executable's size and modification time, so a rebuilt
-// test (changed capture code) builds it again, and the files of earlier builds are removed. Every
-// process, the first included, uses the model as read back from the file (the store is lossless:
-// PNG images, doubles and floats as they were), so every test sees the same model. Where the file
-// cannot be written or read, the model is built in memory, as before. The file is written as the
-// daemon saves a model (writeWholeModel: its keyframes' relocalization features of `tracking`
-// included, so that a pipeline made from it does not compute them: about 2 s here).
+// here and 30-40 s under ASan while each captured its own) is built by the first process of a test
+// executable and stored beside the executable; the others load it. The file's name holds the
+// executable's size and modification time, so a rebuilt test (changed capture code) builds it
+// again, and the files of earlier builds are removed. Every process, the first included, uses the
+// model as read back from the file (the store is lossless: PNG images, doubles and floats as they
+// were), so every test sees the same model. Where the file cannot be written or read, the model is
+// built in memory, as before. The file is written as the daemon saves a model (writeWholeModel: its
+// keyframes' relocalization features of `tracking` included, so that a pipeline made from it does
+// not compute them: about 2 s here).
 #pragma once
 
 #include <sys/stat.h>

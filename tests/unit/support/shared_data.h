@@ -1,5 +1,5 @@
 // Where the team's shared data lives: DIMINISH_SHARED_DIR (../shared beside the clone, set by
-// CMake). Tests that need a set skip with 77 when it is missing.
+// CMake). Tests that need a set check that it is there and skip without it.
 #pragma once
 
 #include <filesystem>
